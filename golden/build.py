@@ -242,7 +242,7 @@ class Firmware:
 
     def field(self, name: str) -> int:
         idx = ("enabled", "sp_pending", "load_open", "load_count", "curve_kind", "rx_state", "tx_lost",
-               "rx_age_ticks").index(name)
+               "rx_age_ticks", "fault").index(name)
         return int(self.lib.ck_state_byte(self.state, idx))
 
     def snapshot(self) -> bytes:

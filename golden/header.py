@@ -65,6 +65,10 @@ def _check_overflow_arguments(c) -> None:
         "output sum fits int32": d["CK_CENTRE_Q13"] + 32768 * abs(d["CK_KP_Q8_7"])
         + (d["CK_INTEG_MAX_Q12_19"] >> 6) + 8192 < lim32[1],
         "volume table non-decreasing": all(b >= a for a, b in zip(vol, vol[1:])),
+        "stuck counter fits uint8": 1 <= d["CK_STUCK_TICKS"] <= 255,
+        "fault code limits inside the ADC range": 0 < d["CK_P_CODE_MIN"] < d["CK_P_CODE_MAX"] < d["CK_ADC_MAX"]
+        and 0 < d["CK_DEFL_CODE_MIN"] < d["CK_DEFL_CODE_MAX"] < d["CK_ADC_MAX"],
+        "set-point travel fits int16": 0 < d["CK_STUCK_DV_Q9_6"] <= d["CK_V_SET_MAX_Q9_6"] - d["CK_V_SET_MIN_Q9_6"],
     }
     bad = [k for k, ok in checks.items() if not ok]
     if bad:

@@ -25,7 +25,7 @@ from ref.errors import KitError
 SOF = 0xA5
 MAX_PAYLOAD = 8  # longest request payload the firmware accepts (LEN above -> BAD_LENGTH)
 TXQ_SIZE = 128  # firmware reply queue, bytes
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # 2: flags widened to u16 (SENSOR_FAULT), fault byte in READ_STATE
 
 # Requests (host -> firmware). A reply to request CMD carries CMD | ACK_BIT.
 CMD_SET_CURVE = 0x01  # u16 slope_q4_12, i16 intercept_q9_6
@@ -63,7 +63,7 @@ REASON_NAMES = {NAK_BAD_CRC: "bad CRC", NAK_BAD_LENGTH: "bad length", NAK_UNKNOW
                 NAK_TABLE_INCOMPLETE: "table incomplete", NAK_TABLE_NOT_MONOTONE: "table not monotone",
                 NAK_TIMEOUT: "timeout", NAK_OVERFLOW: "overflow"}
 
-# Status flags byte (vector field `flags`, READ_STATE field `flags`): state after the tick.
+# Status flags word, u16 (vector field `flags`, READ_STATE field `flags`): state after the tick.
 FLAG_ENABLED = 0x01  # controller enabled
 FLAG_OVERPRESSURE = 0x02  # p_air >= limit this tick (vents when enabled)
 FLAG_SAT_HIGH = 0x04  # output clamped to CK_DAC_MAX this tick
@@ -72,14 +72,28 @@ FLAG_WINDUP_HOLD = 0x10  # anti-windup held the integrator this tick
 FLAG_INTEG_LIMIT = 0x20  # integrator clamped to +-CK_INTEG_MAX this tick
 FLAG_CURVE_SWAPPED = 0x40  # a new curve took effect at the start of this tick
 FLAG_TABLE_LOADING = 0x80  # a table load is open (TABLE_BEGIN seen, no COMMIT/ABORT yet)
+FLAG_SENSOR_FAULT = 0x100  # a sensor is faulted this tick (detail: READ_STATE `fault`); safe output
 FLAG_NAMES = {FLAG_ENABLED: "ENABLED", FLAG_OVERPRESSURE: "OVERPRESSURE", FLAG_SAT_HIGH: "SAT_HIGH",
               FLAG_SAT_LOW: "SAT_LOW", FLAG_WINDUP_HOLD: "WINDUP_HOLD", FLAG_INTEG_LIMIT: "INTEG_LIMIT",
-              FLAG_CURVE_SWAPPED: "CURVE_SWAPPED", FLAG_TABLE_LOADING: "TABLE_LOADING"}
+              FLAG_CURVE_SWAPPED: "CURVE_SWAPPED", FLAG_TABLE_LOADING: "TABLE_LOADING",
+              FLAG_SENSOR_FAULT: "SENSOR_FAULT"}
+
+# Sensor fault byte (state `fault`, READ_STATE field `fault`): which channel, which check, this tick.
+FAULT_RANGE_FLUID = 0x01  # AN0 outside CK_P_CODE_MIN..CK_P_CODE_MAX (open circuit, failed transducer)
+FAULT_RANGE_AIR = 0x02  # AN1 outside CK_P_CODE_MIN..CK_P_CODE_MAX
+FAULT_RANGE_DEFL = 0x04  # AN2 outside CK_DEFL_CODE_MIN..CK_DEFL_CODE_MAX (laser at its range end)
+FAULT_STUCK_FLUID = 0x08  # AN0 unchanged for CK_STUCK_TICKS
+FAULT_STUCK_AIR = 0x10  # AN1 unchanged for CK_STUCK_TICKS
+FAULT_STUCK_DEFL = 0x20  # AN2 unchanged for CK_STUCK_TICKS while the set point moved CK_STUCK_DV
+FAULT_NAMES = {FAULT_RANGE_FLUID: "RANGE_FLUID", FAULT_RANGE_AIR: "RANGE_AIR", FAULT_RANGE_DEFL: "RANGE_DEFL",
+               FAULT_STUCK_FLUID: "STUCK_FLUID", FAULT_STUCK_AIR: "STUCK_AIR", FAULT_STUCK_DEFL: "STUCK_DEFL"}
+FAULT_AIR = FAULT_RANGE_AIR | FAULT_STUCK_AIR  # the over-pressure watch is blind: vent
 
 # READ_STATE reply payload, little-endian (see PROTOCOL.md).
 STATE_FIELDS = ("tick", "dac", "integ_q12_19", "v_q9_6", "v_set_q9_6", "e_q9_6", "p_fluid_q9_6", "p_air_q9_6",
-                "flags", "load_count", "tx_lost", "curve_kind", "slope_q4_12", "intercept_q9_6", "version")
-STATE_STRUCT = struct.Struct("<HHihhhhhBBBBHhB")
+                "flags", "fault", "load_count", "tx_lost", "curve_kind", "slope_q4_12", "intercept_q9_6",
+                "version")
+STATE_STRUCT = struct.Struct("<HHihhhhhHBBBBHhB")
 STATE_LEN = STATE_STRUCT.size
 NAK_FRAME_LEN = 2 + 4  # SOF LEN CMD + payload 2 + CRC
 CURVE_LINEAR = 0
@@ -278,6 +292,7 @@ C_IDENTIFIERS: tuple[tuple[str, int, str], ...] = (
     *((f"CK_NAK_{REASON_NAMES[r].upper().replace(' ', '_')}", r, f"NAK reason: {REASON_NAMES[r]}")
       for r in sorted(REASON_NAMES)),
     *((f"CK_FLAG_{FLAG_NAMES[f]}", f, "status flag bit") for f in sorted(FLAG_NAMES)),
+    *((f"CK_FAULT_{FAULT_NAMES[f]}", f, "sensor fault bit") for f in sorted(FAULT_NAMES)),
     ("CK_CURVE_LINEAR", CURVE_LINEAR, "curve_kind: filled from slope/intercept"),
     ("CK_CURVE_TABLE", CURVE_TABLE, "curve_kind: loaded table"),
 )

@@ -103,7 +103,9 @@ def edge_adc() -> Stimulus:
         for a0 in rails:
             for a1 in rails:
                 for a2 in rails:
-                    s.run(40, (a0, a1, a2))
+                    s.run(39, (a0, a1, a2))
+                    s.b.send(P.encode_read_state())  # the fault byte, read back in the rails
+                    s.run(1, (a0, a1, a2))
                     s.run(10)
     s.send(P.encode_set_enable(1), wait=100)
     # Steps between rails on one channel at a time, every tick then every 10 ticks.
@@ -114,11 +116,29 @@ def edge_adc() -> Stimulus:
             s.b.ticks(base)
             s.phase += 400
         s.run(100)
-    # Sustained saturation: e = +250 mL (output low rail), then e = -348 mL (high rail), then recovery.
+    # Frozen sensors: one channel at a time holds its code for 300 ticks (stuck from tick 250;
+    # the deflection only because the set point keeps moving), then moves again.
+    for ch in range(3):
+        op = _operating(300, s.phase)
+        op[:, ch] = op[0, ch]
+        s.b.ticks(op[:290])
+        s.b.send(P.encode_read_state())
+        s.b.ticks(op[290:])
+        s.phase += 300
+        s.run(100)
+    # Sustained saturation inside every sensor's plausible range (a rail is a sensor fault):
+    # e = +250 mL (output low rail), then e = -250 mL (high rail), then recovery. The
+    # pressure codes alternate by one LSB, as a live sensor's noise makes them.
+    c = build_constants().as_dict()
     ok_air = adc_code(95.0, "air")
-    s.run(3000, (ADC_MAX, ok_air, 0))
+    lsb = np.arange(3000) % 2
+    hi_p, lo_p = c["CK_P_CODE_MAX"] - 1, c["CK_P_CODE_MIN"]
+    lo_w, hi_w = c["CK_DEFL_CODE_MIN"] + 1, c["CK_DEFL_CODE_MAX"] - 1
+    s.b.ticks(np.stack([hi_p + lsb, ok_air + lsb, np.full(3000, lo_w)], axis=1))
+    s.phase += 3000
     s.run(1000)
-    s.run(3000, (0, ok_air, ADC_MAX))
+    s.b.ticks(np.stack([lo_p + lsb, ok_air + lsb, np.full(3000, hi_w)], axis=1))
+    s.phase += 3000
     s.run(1000)
     # Over-pressure: around the limit code, enabled and disabled; held, then released.
     lim = overpressure_code()
@@ -475,17 +495,22 @@ def _random_frame(rng: np.random.Generator, c: dict, tabs: dict) -> bytes:
     return P.encode_set_enable(int(rng.integers(0, 4)))
 
 
-def _walk(rng: np.random.Generator, n: int, start: int, sigma: float, p_jump: float) -> np.ndarray:
+def _walk(rng: np.random.Generator, n: int, start: int, sigma: float, p_jump: float,
+          pull: float = 5e-4) -> np.ndarray:
+    """A random walk with jumps; ``pull`` draws it back towards ``start`` (a stationary spread
+    of about sigma / sqrt(2 pull), 60 codes), so after a jump to a rail (a sensor fault, where
+    the firmware holds its safe output) it returns into the sensors' plausible range and the
+    PI path keeps being exercised."""
     steps = np.round(rng.normal(0.0, sigma, n)).astype(np.int64)
     jumps = rng.random(n) < p_jump
     x = np.empty(n, dtype=np.int64)
-    v = start
+    v = float(start)
     targets = rng.choice([0, 1, ADC_MAX - 1, ADC_MAX, -1], n)
     for t in range(n):
         if jumps[t]:
-            v = int(rng.integers(0, ADC_MAX + 1)) if targets[t] < 0 else int(targets[t])
-        v = min(ADC_MAX, max(0, v + int(steps[t])))
-        x[t] = v
+            v = float(rng.integers(0, ADC_MAX + 1)) if targets[t] < 0 else float(targets[t])
+        v = min(float(ADC_MAX), max(0.0, v + float(steps[t]) + pull * (start - v)))
+        x[t] = int(round(v))
     return x
 
 

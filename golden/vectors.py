@@ -20,13 +20,13 @@ from ref.errors import KitError
 from golden.stimulus import CODEC_LZMA, CODEC_RAW, pack_file, read_file_bytes, unpack_file
 
 MAGIC = b"CKVECT"
-RECORD_FIXED = 18
+RECORD_FIXED = 19
 # (name, numpy dtype, byte offset) of the fixed part of a record.
 FIELDS = (("dac", "<u2", 0), ("integ_q12_19", "<i4", 2), ("v_q9_6", "<i2", 6), ("v_set_q9_6", "<i2", 8),
-          ("e_q9_6", "<i2", 10), ("flags", "u1", 12), ("p_fluid_q9_6", "<i2", 13), ("p_air_q9_6", "<i2", 15))
+          ("e_q9_6", "<i2", 10), ("flags", "<u2", 12), ("p_fluid_q9_6", "<i2", 14), ("p_air_q9_6", "<i2", 16))
 _FIXED_DTYPE = np.dtype({"names": [f[0] for f in FIELDS] + ["n"],
                          "formats": [f[1] for f in FIELDS] + ["u1"],
-                         "offsets": [f[2] for f in FIELDS] + [17], "itemsize": RECORD_FIXED})
+                         "offsets": [f[2] for f in FIELDS] + [18], "itemsize": RECORD_FIXED})
 
 
 @dataclass

@@ -76,6 +76,20 @@ ENABLED_AT_INIT = 0
 # arrives), so no interrupt ever spends 65 multiplies at once and the worst tick
 # stays well inside the 20 % cycle budget on an 8-bit MCU.
 SP_FILL_PER_TICK = 5
+# CHOICE (sensor supervision, issue 7): a pressure code outside 0.25..4.75 V (the
+# transducers' 0.5-4.5 V span with a 0.25 V margin: below -16 mmHg or above 274 mmHg)
+# is an open circuit or a failed transducer, never a pressure; a deflection code within
+# 1 % of either end of the laser's 0-5 V span (|w| > 49.8 mm) is the laser at its range
+# end or an open circuit; a pressure code unchanged for STUCK_TICKS ticks is a frozen
+# sensor (the 0.3 mmHg rms noise is about 1 LSB, so a live code changes within a few
+# ticks); a deflection code unchanged for STUCK_TICKS while the set point has moved by
+# STUCK_DV_mL is a frozen laser (its 0.02 mm noise is 0.2 LSB, so a still membrane may
+# legitimately hold its code: only a moving set point makes a frozen code implausible).
+P_FAULT_LO_V = 0.25
+P_FAULT_HI_V = 4.75
+DEFL_FAULT_MARGIN = 0.01  # of the ADC span, at each end
+STUCK_TICKS = 250  # 0.5 s: reported within a second
+STUCK_DV_mL = 5.0
 
 
 @dataclass(frozen=True)
@@ -114,7 +128,8 @@ _C_RANGES = {
 def _const(name: str, c_type: str, real: float, frac_bits: int, unit: str, note: str,
            rounding: str = "nearest") -> FixedConst:
     scaled = real * (1 << frac_bits)
-    value = math.ceil(scaled) if rounding == "ceil" else int(round(scaled))
+    value = (math.ceil(scaled) if rounding == "ceil" else math.floor(scaled) if rounding == "floor"
+             else int(round(scaled)))
     lo, hi = _C_RANGES[c_type]
     if not lo <= value <= hi:
         raise ValueError(f"constant {name}: {value} does not fit {c_type} (real {real} {unit}, q{frac_bits})")
@@ -241,6 +256,17 @@ def build_constants(fmt: DatapathFormat = DEFAULT_FORMAT, bench: Bench = BENCH) 
         _exact("CK_ENABLED_AT_INIT", "int16_t", ENABLED_AT_INIT, "flag", "controller state at power-up (CHOICE)"),
         _exact("CK_SP_FILL_PER_TICK", "int16_t", SP_FILL_PER_TICK, "entry/tick",
                "linear-curve entries filled per tick (CHOICE)"),
+        _const("CK_P_CODE_MIN", "int16_t", P_FAULT_LO_V / conv.adc_vref_V * (1 << fmt.adc_bits), 0, "code",
+               "pressure codes below: sensor fault (the bin holding 0.25 V, CHOICE)", rounding="floor"),
+        _const("CK_P_CODE_MAX", "int16_t", P_FAULT_HI_V / conv.adc_vref_V * (1 << fmt.adc_bits), 0, "code",
+               "pressure codes above: sensor fault (the bin holding 4.75 V, CHOICE)", rounding="floor"),
+        _const("CK_DEFL_CODE_MIN", "int16_t", DEFL_FAULT_MARGIN * (1 << fmt.adc_bits), 0, "code",
+               "deflection codes below: laser at its range end (CHOICE)"),
+        _exact("CK_DEFL_CODE_MAX", "int16_t", fmt.adc_max - int(round(DEFL_FAULT_MARGIN * (1 << fmt.adc_bits))),
+               "code", "deflection codes above: laser at its range end (CHOICE)"),
+        _exact("CK_STUCK_TICKS", "int16_t", STUCK_TICKS, "tick", "an unchanged code for this long is stuck (CHOICE)"),
+        _const("CK_STUCK_DV_Q9_6", "int16_t", STUCK_DV_mL, fmt.v_frac_bits, "mL",
+               "set-point travel that makes an unchanged deflection code stuck (CHOICE)"),
     ]
     vol_q, vol_real = _volume_table(fmt, bench)
     return DatapathConstants(fmt=fmt, scalars=tuple(s), vol_table_q9_6=vol_q, vol_table_real_mL=vol_real,

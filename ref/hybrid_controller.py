@@ -118,6 +118,17 @@ I_VOL_LEN = 17
 I_ADC_BITS = 18
 I_FILL_TICKS = 19
 I_OFF_K = 20  # where the int model constant array k starts in ist
+# sensor supervision on the integer codes (the firmware's ck_supervise, never masked: a
+# safety check, not a rounding source)
+I_FAULT = 21
+I_LAST_P = 22
+I_LAST_A = 23
+I_LAST_W = 24
+I_STUCK_P = 25
+I_STUCK_A = 26
+I_STUCK_W = 27
+I_ANCHOR_Q = 28
+I_MOVED = 29
 N_IHDR = 32
 
 # ---- fst layout (after the float controller's slots 0..47) ------------------------------
@@ -231,6 +242,43 @@ def _fill_nodes(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, k: np.ndarra
 
 
 @njit(cache=True)
+def _stuck(ist: np.ndarray, k: np.ndarray, code: int, i_last: int, i_ticks: int) -> int:
+    if code != ist[i_last]:
+        ist[i_last] = code
+        ist[i_ticks] = 0
+        return 0
+    if ist[i_ticks] < k[M.K_STUCK_TICKS]:
+        ist[i_ticks] += 1
+    return 1 if ist[i_ticks] >= k[M.K_STUCK_TICKS] else 0
+
+
+@njit(cache=True)
+def _supervise(ist: np.ndarray, k: np.ndarray, code_p: int, code_a: int, code_w: int, v_set_q: int) -> int:
+    """The firmware's sensor supervision (ref.int_model.ck_supervise), CK_FAULT_* bits."""
+    fault = 0
+    if code_p < k[M.K_P_CODE_MIN] or code_p > k[M.K_P_CODE_MAX]:
+        fault |= k[M.K_FAULT_RANGE_FLUID]
+    if code_a < k[M.K_P_CODE_MIN] or code_a > k[M.K_P_CODE_MAX]:
+        fault |= k[M.K_FAULT_RANGE_AIR]
+    if code_w < k[M.K_DEFL_CODE_MIN] or code_w > k[M.K_DEFL_CODE_MAX]:
+        fault |= k[M.K_FAULT_RANGE_DEFL]
+    if _stuck(ist, k, code_p, I_LAST_P, I_STUCK_P):
+        fault |= k[M.K_FAULT_STUCK_FLUID]
+    if _stuck(ist, k, code_a, I_LAST_A, I_STUCK_A):
+        fault |= k[M.K_FAULT_STUCK_AIR]
+    if code_w != ist[I_LAST_W]:
+        ist[I_ANCHOR_Q] = v_set_q
+        ist[I_MOVED] = 0
+    moved = v_set_q - ist[I_ANCHOR_Q]
+    if moved >= k[M.K_STUCK_DV] or moved <= -k[M.K_STUCK_DV]:
+        ist[I_MOVED] = 1
+    if _stuck(ist, k, code_w, I_LAST_W, I_STUCK_W) and ist[I_MOVED] != 0:
+        fault |= k[M.K_FAULT_STUCK_DEFL]
+    ist[I_FAULT] = fault
+    return fault
+
+
+@njit(cache=True)
 def tick(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, adc0: int, adc1: int, adc2: int,
          volts0: float, volts1: float, volts2: float) -> float:
     """One 500 Hz tick (docs/datapath.md steps 0-5), each stage exact or quantised by the mask."""
@@ -335,6 +383,10 @@ def tick(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, adc0: int, adc1: in
     if inj:
         e += np.random.normal() * f[F_INJ_E]
 
+    # sensor supervision (ref.int_model.ck_supervise on the codes and the Q9.6 set point)
+    fault = _supervise(ist, k, code_p, code_a, code_w, int(_rhu(v_set * 64.0)))
+    air_blind = (fault & (k[M.K_FAULT_RANGE_AIR] | k[M.K_FAULT_STUCK_AIR])) != 0
+
     # 5. output
     dac_bits = ist[I_DAC_BITS]
     n_dac = float(1 << dac_bits)
@@ -344,8 +396,9 @@ def tick(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, adc0: int, adc1: in
         e_q = M._i16(int(_rhu(e * 64.0)))
         e = e_q / 64.0
     integ = f[fc.R_INTEG_mV]
-    if ist[I_ENABLED] == 0 or over:
-        if ist[I_ENABLED] == 0:
+    if ist[I_ENABLED] == 0 or over or fault != 0:
+        if ist[I_ENABLED] == 0 or not (over or air_blind):
+            # disabled, or a fluid/deflection fault: closed centre, integrator held
             mode = fc.MODE_DISABLED
             if dac_q:
                 if dac_bits == 12:
@@ -422,6 +475,8 @@ def tick(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, adc0: int, adc1: in
             ist[I_INTEG] = int(_rhu(integ / f[F_MV_PER_CODE12] * float(1 << 19)))
     if over:
         flags |= k[M.K_FLAG_OVERPRESSURE]
+    if fault != 0:
+        flags |= k[M.K_FLAG_SENSOR_FAULT]
     if ist[I_ENABLED] != 0:
         flags |= k[M.K_FLAG_ENABLED]
 
@@ -582,10 +637,13 @@ def int_tick(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, adc0: int, adc1
     f[fc.R_V_SET_mL] = st[M.S_V_SET] / 64.0
     f[fc.R_E_mL] = st[M.S_E] / 64.0
     f[fc.R_U_mV] = code * mv
+    air_blind = (st[M.S_FAULT] & (k[M.K_FAULT_RANGE_AIR] | k[M.K_FAULT_STUCK_AIR])) != 0
     if st[M.S_ENABLED] == 0:
         f[fc.R_MODE] = fc.MODE_DISABLED
-    elif st[M.S_P_AIR] >= k[M.K_P_AIR_LIMIT]:
+    elif st[M.S_P_AIR] >= k[M.K_P_AIR_LIMIT] or air_blind:
         f[fc.R_MODE] = fc.MODE_VENT
+    elif st[M.S_FAULT] != 0:
+        f[fc.R_MODE] = fc.MODE_DISABLED  # closed centre on a fluid or deflection fault
     else:
         f[fc.R_MODE] = fc.MODE_PI
     return code * mv

@@ -70,7 +70,13 @@ _PROTOCOL_NAMES = (
     "CK_CURVE_LINEAR", "CK_CURVE_TABLE",
 )
 _LAYOUT_NAMES = ("K_OFF_SP0", "K_OFF_SP1", "K_OFF_RXBUF", "K_OFF_TXBUF", "K_STATE_LEN", "K_DEBUG", "K_OFF_CRC")
-K_NAMES: tuple[str, ...] = _DATAPATH_NAMES + _PROTOCOL_NAMES + _LAYOUT_NAMES
+# Sensor supervision: datapath limits, then its protocol ids (flag and fault bits).
+_SUPERVISION_NAMES = ("CK_P_CODE_MIN", "CK_P_CODE_MAX", "CK_DEFL_CODE_MIN", "CK_DEFL_CODE_MAX", "CK_STUCK_TICKS",
+                      "CK_STUCK_DV_Q9_6")
+_SUPERVISION_IDS = ("CK_FLAG_SENSOR_FAULT", "CK_FAULT_RANGE_FLUID", "CK_FAULT_RANGE_AIR", "CK_FAULT_RANGE_DEFL",
+                    "CK_FAULT_STUCK_FLUID", "CK_FAULT_STUCK_AIR", "CK_FAULT_STUCK_DEFL")
+K_NAMES: tuple[str, ...] = (_DATAPATH_NAMES + _PROTOCOL_NAMES + _LAYOUT_NAMES + _SUPERVISION_NAMES
+                            + _SUPERVISION_IDS)
 _K = {name: i for i, name in enumerate(K_NAMES)}
 # Module-level integer indices (numba freezes globals as compile-time constants).
 (K_ADC_MAX, K_DAC_MAX, K_P_CONV_SHIFT, K_P_GAIN, K_P_OFFSET, K_VOL_SHIFT, K_VOL_LEN, K_SP_SHIFT, K_SP_LEN,
@@ -88,7 +94,10 @@ _K = {name: i for i, name in enumerate(K_NAMES)}
  K_FLAG_ENABLED, K_FLAG_OVERPRESSURE, K_FLAG_SAT_HIGH, K_FLAG_SAT_LOW, K_FLAG_WINDUP_HOLD,
  K_FLAG_INTEG_LIMIT, K_FLAG_CURVE_SWAPPED, K_FLAG_TABLE_LOADING, K_CURVE_LINEAR, K_CURVE_TABLE) = range(31, 76)
 (K_OFF_SP0, K_OFF_SP1, K_OFF_RXBUF, K_OFF_TXBUF, K_STATE_LEN, K_DEBUG, K_OFF_CRC) = range(76, 83)
-K_VOL_TABLE = 83  # the volume table from here, then the 256-byte CRC table at k[K_OFF_CRC]
+(K_P_CODE_MIN, K_P_CODE_MAX, K_DEFL_CODE_MIN, K_DEFL_CODE_MAX, K_STUCK_TICKS, K_STUCK_DV,
+ K_FLAG_SENSOR_FAULT, K_FAULT_RANGE_FLUID, K_FAULT_RANGE_AIR, K_FAULT_RANGE_DEFL, K_FAULT_STUCK_FLUID,
+ K_FAULT_STUCK_AIR, K_FAULT_STUCK_DEFL) = range(83, 96)
+K_VOL_TABLE = 96  # the volume table from here, then the 256-byte CRC table at k[K_OFF_CRC]
 assert len(K_NAMES) == K_VOL_TABLE and all(_K[n] == i for i, n in enumerate(K_NAMES))
 assert _K["CK_CURVE_TABLE"] == K_CURVE_TABLE and _K["K_DEBUG"] == K_DEBUG
 
@@ -100,12 +109,15 @@ STATE_FIELDS: tuple[str, ...] = (
     "enabled", "tick", "sp_active", "sp_pending", "sp_pending_kind", "curve_kind", "slope_q4_12",
     "intercept_q9_6", "pending_slope_q4_12", "pending_intercept_q9_6", "filling", "fill_j", "fill_acc",
     "load_open", "load_count", "rx.state", "rx.len", "rx.cmd", "rx.pos", "rx.crc", "rx.age_ticks", "tx.head", "tx.count", "tx_lost",
+    "fault", "last_fluid", "last_air", "last_defl", "stuck_fluid", "stuck_air", "stuck_defl", "defl_anchor_q9_6",
+    "defl_moved",
 )
 (S_DAC, S_INTEG, S_P_FLUID, S_P_AIR, S_V, S_V_SET, S_E, S_FLAGS, S_ENABLED, S_TICK, S_SP_ACTIVE, S_SP_PENDING,
  S_SP_PENDING_KIND, S_CURVE_KIND, S_SLOPE, S_INTERCEPT, S_PENDING_SLOPE, S_PENDING_INTERCEPT, S_FILLING,
  S_FILL_J, S_FILL_ACC, S_LOAD_OPEN, S_LOAD_COUNT, S_RX_STATE, S_RX_LEN, S_RX_CMD, S_RX_POS, S_RX_CRC, S_RX_AGE,
- S_TX_HEAD, S_TX_COUNT, S_TX_LOST) = range(32)
-N_SCALARS = 32
+ S_TX_HEAD, S_TX_COUNT, S_TX_LOST, S_FAULT, S_LAST_FLUID, S_LAST_AIR, S_LAST_DEFL, S_STUCK_FLUID, S_STUCK_AIR,
+ S_STUCK_DEFL, S_DEFL_ANCHOR, S_DEFL_MOVED) = range(41)
+N_SCALARS = 41
 assert len(STATE_FIELDS) == N_SCALARS
 
 # Parser states (ck_protocol.h; internal to the parser, not shared identifiers).
@@ -116,6 +128,7 @@ RECORD_FIELDS: tuple[str, ...] = ("dac", "integ_q12_19", "v_q9_6", "v_set_q9_6",
                                   "p_fluid_q9_6", "p_air_q9_6")
 (O_DAC, O_INTEG, O_V, O_V_SET, O_E, O_FLAGS, O_P_FLUID, O_P_AIR) = range(8)
 N_OUT = 8
+RECORD_FIXED_BYTES = 19  # ck_record.h CK_RECORD_FIXED
 
 # Debug range slots: (name, C type of the variable the value is assigned to).
 DBG_SLOTS: tuple[tuple[str, str], ...] = (
@@ -232,6 +245,44 @@ def ck_init(st, k, dbg):
 
 
 @njit(cache=True, _nrt=False, inline="always")
+def ck_stuck_step(st, k, code, s_last, s_ticks):
+    # 1 once the code has been unchanged for CK_STUCK_TICKS ticks (uint8_t counter, saturating).
+    if code != st[s_last]:
+        st[s_last] = _u16(code)
+        st[s_ticks] = 0
+        return 0
+    if st[s_ticks] < k[K_STUCK_TICKS]:
+        st[s_ticks] = _u8(st[s_ticks] + 1)
+    return 1 if st[s_ticks] >= k[K_STUCK_TICKS] else 0
+
+
+@njit(cache=True, _nrt=False, inline="always")
+def ck_supervise(st, k, adc_fluid, adc_air, adc_defl, v_set):
+    # Range of every code, then frozen codes; the deflection counts as frozen only once the
+    # set point has moved CK_STUCK_DV_Q9_6 since its code last changed. Returns CK_FAULT_* bits.
+    fault = 0
+    if adc_fluid < k[K_P_CODE_MIN] or adc_fluid > k[K_P_CODE_MAX]:
+        fault |= k[K_FAULT_RANGE_FLUID]
+    if adc_air < k[K_P_CODE_MIN] or adc_air > k[K_P_CODE_MAX]:
+        fault |= k[K_FAULT_RANGE_AIR]
+    if adc_defl < k[K_DEFL_CODE_MIN] or adc_defl > k[K_DEFL_CODE_MAX]:
+        fault |= k[K_FAULT_RANGE_DEFL]
+    if ck_stuck_step(st, k, adc_fluid, S_LAST_FLUID, S_STUCK_FLUID):
+        fault |= k[K_FAULT_STUCK_FLUID]
+    if ck_stuck_step(st, k, adc_air, S_LAST_AIR, S_STUCK_AIR):
+        fault |= k[K_FAULT_STUCK_AIR]
+    if adc_defl != st[S_LAST_DEFL]:
+        st[S_DEFL_ANCHOR] = _i16(v_set)
+        st[S_DEFL_MOVED] = 0
+    moved = v_set - st[S_DEFL_ANCHOR]
+    if moved >= k[K_STUCK_DV] or moved <= -k[K_STUCK_DV]:
+        st[S_DEFL_MOVED] = 1
+    if ck_stuck_step(st, k, adc_defl, S_LAST_DEFL, S_STUCK_DEFL) and st[S_DEFL_MOVED] != 0:
+        fault |= k[K_FAULT_STUCK_DEFL]
+    return _u8(fault)
+
+
+@njit(cache=True, _nrt=False, inline="always")
 def ck_tick(st, k, dbg, adc_fluid, adc_air, adc_defl):
     flags = 0
 
@@ -278,12 +329,18 @@ def ck_tick(st, k, dbg, adc_fluid, adc_air, adc_defl):
 
     if st[S_P_AIR] >= k[K_P_AIR_LIMIT]:
         flags |= k[K_FLAG_OVERPRESSURE]
+    fault = ck_supervise(st, k, adc_fluid, adc_air, adc_defl, v_set)
+    st[S_FAULT] = fault
+    if fault != 0:
+        flags |= k[K_FLAG_SENSOR_FAULT]
 
     # 5. output.
     if st[S_ENABLED] == 0:
         st[S_DAC] = _u16(k[K_CENTRE_CODE])  # closed centre, integrator held
-    elif st[S_P_AIR] >= k[K_P_AIR_LIMIT]:
-        st[S_DAC] = _u16(k[K_VENT_CODE])  # vent, integrator held
+    elif st[S_P_AIR] >= k[K_P_AIR_LIMIT] or (fault & (k[K_FAULT_RANGE_AIR] | k[K_FAULT_STUCK_AIR])) != 0:
+        st[S_DAC] = _u16(k[K_VENT_CODE])  # vent, integrator held: over-pressure or the watch is blind
+    elif fault != 0:
+        st[S_DAC] = _u16(k[K_CENTRE_CODE])  # volume or set point unknown: closed centre, integrator held
     else:
         # PI, parallel form, DAC codes.
         ee = st[S_E]
@@ -338,7 +395,7 @@ def ck_tick(st, k, dbg, adc_fluid, adc_air, adc_defl):
         flags |= k[K_FLAG_ENABLED]
     if st[S_LOAD_OPEN] != 0:
         flags |= k[K_FLAG_TABLE_LOADING]
-    st[S_FLAGS] = _u8(flags)
+    st[S_FLAGS] = _u16(flags)
     st[S_TICK] = _u16(st[S_TICK] + 1)
 
     # Host link housekeeping: a partial frame older than CK_RX_TIMEOUT_TICKS is dropped.
@@ -680,7 +737,8 @@ def ck_reply_state(st, k):
     crc = ck_frame_i16(st, k, crc, st[S_E])
     crc = ck_frame_i16(st, k, crc, st[S_P_FLUID])
     crc = ck_frame_i16(st, k, crc, st[S_P_AIR])
-    crc = ck_frame_byte(st, k, crc, st[S_FLAGS])
+    crc = ck_frame_u16(st, k, crc, st[S_FLAGS])
+    crc = ck_frame_byte(st, k, crc, st[S_FAULT])
     crc = ck_frame_byte(st, k, crc, st[S_LOAD_COUNT])
     crc = ck_frame_byte(st, k, crc, st[S_TX_LOST])
     crc = ck_frame_byte(st, k, crc, st[S_CURVE_KIND])
@@ -903,7 +961,8 @@ def build_model_constants(proto_ids: Mapping[str, int], crc8_table: "np.ndarray 
     the state layout, the debug switch, then the volume table and ``crc8_table`` (the 256 bytes
     the firmware's ck_crc8_table holds; generated from golden.protocol.crc8 by the caller)."""
     c = build_constants(fmt).as_dict()
-    missing = [n for n in _DATAPATH_NAMES if n not in c] + [n for n in _PROTOCOL_NAMES if n not in proto_ids]
+    missing = ([n for n in _DATAPATH_NAMES + _SUPERVISION_NAMES if n not in c]
+               + [n for n in _PROTOCOL_NAMES + _SUPERVISION_IDS if n not in proto_ids])
     if missing:
         raise KeyError(f"constants missing for the model: {missing}")
     vol = np.asarray(build_constants(fmt).vol_table_q9_6, dtype=np.int64)
@@ -913,8 +972,10 @@ def build_model_constants(proto_ids: Mapping[str, int], crc8_table: "np.ndarray 
     k = np.zeros(K_VOL_TABLE + vol.size + 256, dtype=np.int64)
     for n in _DATAPATH_NAMES:
         k[_K[n]] = int(c[n])
-    for n in _PROTOCOL_NAMES:
+    for n in _PROTOCOL_NAMES + _SUPERVISION_IDS:
         k[_K[n]] = int(proto_ids[n])
+    for n in _SUPERVISION_NAMES:
+        k[_K[n]] = int(c[n])
     sp_len = int(c["CK_SP_TABLE_LEN"])
     k[K_OFF_SP0] = N_SCALARS
     k[K_OFF_SP1] = N_SCALARS + sp_len
@@ -1015,7 +1076,7 @@ class IntModel:
 @njit(cache=True, _nrt=False)
 def ck_record_encode_into(out, rep, rep_off, buf):
     """The record stream ck_record_encode writes, from run_stream's outputs; returns its length.
-    Per tick, little-endian: u16 dac, i32 integ, i16 v, v_set, e, u8 flags, i16 p_fluid, p_air,
+    Per tick, little-endian: u16 dac, i32 integ, i16 v, v_set, e, u16 flags, i16 p_fluid, p_air,
     u8 n, n reply bytes."""
     at = 0
     for i in range(out.shape[0]):
@@ -1031,8 +1092,10 @@ def ck_record_encode_into(out, rep, rep_off, buf):
             buf[at] = v & 0xFF
             buf[at + 1] = v >> 8
             at += 2
-        buf[at] = out[i, O_FLAGS] & 0xFF
-        at += 1
+        fl = out[i, O_FLAGS] & 0xFFFF
+        buf[at] = fl & 0xFF
+        buf[at + 1] = fl >> 8
+        at += 2
         for f in (O_P_FLUID, O_P_AIR):
             v = out[i, f] & 0xFFFF
             buf[at] = v & 0xFF
@@ -1050,7 +1113,7 @@ def ck_record_encode_into(out, rep, rep_off, buf):
 def encode_records(out: np.ndarray, rep: np.ndarray, rep_off: np.ndarray) -> bytes:
     """run_stream's result as the byte stream ck_record_encode would have written."""
     n = out.shape[0]
-    buf = np.empty(18 * n + int(rep_off[-1]), dtype=np.uint8)
+    buf = np.empty(RECORD_FIXED_BYTES * n + int(rep_off[-1]), dtype=np.uint8)
     m = ck_record_encode_into(out, rep, rep_off, buf)
     return buf[:m].tobytes()
 

@@ -180,13 +180,13 @@ def c_stimulus(d: Path) -> Case:
 def c_vectors(d: Path) -> Case:
     from golden.vectors import CODEC_RAW, encode_vectors
 
-    rec = struct.pack("<HihhhBhhB", 1972, 0, 100, 3200, 3100, 0, 5000, 100, 0) * 10
+    rec = struct.pack("<HihhhHhhB", 1972, 0, 100, 3200, 3100, 0, 5000, 100, 0) * 10  # 19-byte records
     a = d / "a.vec"
     a.write_bytes(encode_vectors(10, rec, {}, CODEC_RAW))
     b = d / "b.vec"
     b.write_bytes(encode_vectors(10, rec, {}, CODEC_RAW)[:-7])  # last record cut short
     return Case("corrupted vector file (truncated record)", ["golden", "diff", str(a), str(b)],
-                ["b.vec", "'stream_len'", "180", "truncated"])
+                ["b.vec", "'stream_len'", "190", "truncated"])
 
 
 def c_manifest(d: Path) -> Case:

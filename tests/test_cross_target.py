@@ -247,9 +247,11 @@ def test_planted_difference_is_reported_at_its_tick_and_field(tmp_path):
         assert d is not None and (d.tick, d.field) == (tick, field)
         assert (d.expected, d.got) == (want_exp, want_got)
     # A reply byte, and a target that stops early.
-    t_rep = next(t for t, s in enumerate(starts) if expected[s + 17] > 0)
+    from golden.vectors import RECORD_FIXED
+
+    t_rep = next(t for t, s in enumerate(starts) if expected[s + RECORD_FIXED - 1] > 0)
     bad = bytearray(expected)
-    bad[starts[t_rep] + 18] ^= 0xFF
+    bad[starts[t_rep] + RECORD_FIXED] ^= 0xFF
     d = first_difference(bytes(bad), got)
     assert (d.tick, d.field) == (t_rep, "replies")
     d = first_difference(bytes(expected), got[:starts[100]])

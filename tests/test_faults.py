@@ -21,21 +21,44 @@ def _fault(name: str) -> F.Fault:
     return next(f for f in F.FAULTS if f.name == name)
 
 
-def test_deflection_rail_high_vents_every_over_pressure_tick(base):
+def test_deflection_rail_high_is_reported_and_holds_the_closed_centre(base):
     f = _fault("open circuit, deflection, rail high")
     tr = F.run_scenario(f, seed=2, t_end_s=T_END)
     k_on, k_off = int(F.T_ON_s / F.TICK_s), int(F.T_OFF_s / F.TICK_s)
     assert (tr.adc_seen[k_on:k_off, 2] == 1023).all() and (tr.adc_seen[:k_on] == base.adc_seen[:k_on]).all()
     c = F.constants()
-    over = tr.p_air_q9_6 >= c["CK_P_AIR_LIMIT_Q9_6"]
-    assert over.sum() > 50  # the fault drives the air pressure to the limit (volume reads 398 mL: supply)
-    assert (tr.dac[over] == c["CK_VENT_CODE"]).all()  # P1 in the same tick
-    assert ((tr.flags[over] & P.FLAG_OVERPRESSURE) != 0).all()
-    assert tr.p_air_true_mmHg.max() < c["CK_P_AIR_LIMIT_Q9_6"] / 64.0 + 15.0  # vented close to 5 psi
+    w = slice(k_on, k_off)
+    # from the first faulted tick: SENSOR_FAULT with RANGE_DEFL, the valve at closed centre, integrator held
+    assert ((tr.flags[w] & P.FLAG_SENSOR_FAULT) != 0).all() and ((tr.fault[w] & P.FAULT_RANGE_DEFL) != 0).all()
+    assert (tr.dac[w] == c["CK_CENTRE_CODE"]).all()
+    assert (tr.integ_q12_19[w] == tr.integ_q12_19[k_on - 1]).all()
+    assert not (tr.flags[:k_on] & P.FLAG_SENSOR_FAULT).any() and not (base.flags & P.FLAG_SENSOR_FAULT).any()
+    # healthy again at the clear: the flag goes with the fault, and the PI runs on
+    assert not (tr.flags[k_off:] & P.FLAG_SENSOR_FAULT).any() and tr.dac[k_off] != c["CK_CENTRE_CODE"]
     res = {o.prop: o for o in F.evaluate(f, tr, base)}
-    assert res["P1 vent"].kept is True and res["P2 bounded"].kept is True
-    # The firmware has no sensor-fault flag: reported honestly as a violation, with a fix.
-    assert res["P5 fault report"].kept is False and "SENSOR_FAULT" in res["P5 fault report"].fix
+    assert res["P5 fault report"].kept is True and "0 ms after onset" in res["P5 fault report"].figures
+    assert res["P3 region"].kept is True and res["P4 no windup"].kept is True
+
+
+def test_frozen_pressure_is_reported_after_the_stuck_time(base):
+    f = _fault("stuck fluid-pressure sensor")
+    tr = F.run_scenario(f, seed=2, t_end_s=T_END)
+    k_on = int(F.T_ON_s / F.TICK_s)
+    first = int(np.flatnonzero(tr.flags & P.FLAG_SENSOR_FAULT)[0])
+    # frozen from tick k_on: unchanged for CK_STUCK_TICKS ticks after it, then STUCK_FLUID
+    assert first == k_on + F.constants()["CK_STUCK_TICKS"] and tr.fault[first] == P.FAULT_STUCK_FLUID
+
+
+def test_blind_air_sensor_vents_a_real_over_pressure(base):
+    f = _fault("air sensor open (rail low) during over-pressure")
+    tr = F.run_scenario(f, seed=2, t_end_s=T_END)
+    k_on, k_off = int(F.T_ON_s / F.TICK_s), int(F.T_OFF_s / F.TICK_s)
+    c = F.constants()
+    assert (tr.adc_seen[k_on:k_off, 1] == 0).all()
+    assert (tr.dac[k_on:k_off] == c["CK_VENT_CODE"]).all()  # vented the whole time the watch is blind
+    assert ((tr.fault[k_on:k_off] & P.FAULT_RANGE_AIR) != 0).all()
+    res = {o.prop: o for o in F.evaluate(f, tr, base)}
+    assert res["P1 vent"].kept is True and "worst vent latency 0 ticks" in res["P1 vent"].figures
 
 
 def test_half_frame_changes_nothing_and_times_out(base):
@@ -67,7 +90,7 @@ def _synthetic(n: int = 3000) -> F.Trace:
     return F.Trace(t_s=np.arange(n) * F.TICK_s, adc_seen=np.zeros((n, 3), np.int64),
                    dac=np.full(n, c["CK_CENTRE_CODE"]), flags=np.full(n, P.FLAG_ENABLED),
                    integ_q12_19=np.zeros(n, np.int64), p_air_q9_6=np.full(n, 6400), e_q9_6=np.zeros(n, np.int64),
-                   v_true_mL=np.full(n, 150.0), p_air_true_mmHg=np.full(n, 100.0), replies=[b""] * n)
+                   fault=np.zeros(n, np.int64), v_true_mL=np.full(n, 150.0), p_air_true_mmHg=np.full(n, 100.0), replies=[b""] * n)
 
 
 def test_evaluator_flags_a_missed_vent_and_windup():
@@ -83,6 +106,7 @@ def test_evaluator_flags_a_missed_vent_and_windup():
     assert res["P1 vent"].kept is False and "1 of them not vented" in res["P1 vent"].figures
     assert res["P4 no windup"].kept is False and "+500" in res["P4 no windup"].figures
     assert res["P7 recovery"].kept is False
+    assert res["P5 fault report"].kept is False and "never reported" in res["P5 fault report"].figures
     ok = {o.prop: o for o in F.evaluate(_fault("stuck deflection sensor"), base, base)}
     assert ok["P1 vent"].kept is None and ok["P4 no windup"].kept is True and ok["P7 recovery"].kept is True
 
@@ -107,4 +131,5 @@ def test_model_in_the_loop_is_the_c_firmware_in_the_loop():
     c = F.run_scenario(f, seed=3, t_end_s=4.0, controller="c")
     assert np.array_equal(m.dac, c.dac) and np.array_equal(m.flags, c.flags)
     assert np.array_equal(m.integ_q12_19, c.integ_q12_19) and m.replies == c.replies
+    assert np.array_equal(m.fault, c.fault) and (m.fault != 0).any()
     assert np.array_equal(m.v_true_mL, c.v_true_mL)

@@ -122,7 +122,7 @@ def test_pi_against_float_formula(fw):
     ki_codes = CTL.ki_mV_per_mL_s * CTL.ts_s * CODES_PER_MV
     for t in range(400):
         a2 = OP[2] + int(rng.integers(-3, 4))
-        r = rec(fw, OP[0], OP[1], a2)
+        r = rec(fw, OP[0] + (t & 1), OP[1] + (t & 1), a2)  # live pressures: a frozen code is a fault
         e = r["e_q9_6"] * LSB
         integ_mV += ki_codes * e / CODES_PER_MV
         sum_abs_codes += abs(ki_codes * e)
@@ -184,8 +184,12 @@ def test_saturation_and_antiwindup(fw):
     # v far below v_set: e ~ +250 mL, Kp < 0 -> output on the low rail; the integrator
     # may move only towards leaving saturation, so it must not fall while held
     prev = None
+    # codes inside every sensor's plausible range, pressures alive by one LSB (a rail or a
+    # frozen code is a sensor fault, which holds the closed centre instead)
+    p_hi, p_lo = C["CK_P_CODE_MAX"] - 1, C["CK_P_CODE_MIN"]
+    w_lo, w_hi = C["CK_DEFL_CODE_MIN"] + 1, C["CK_DEFL_CODE_MAX"] - 1
     for t in range(500):
-        r = rec(fw, 1023, OP[1], 0)
+        r = rec(fw, p_hi + (t & 1), OP[1] + (t & 1), w_lo)
         assert r["dac"] == 0 and r["flags"] & P.FLAG_SAT_LOW
         if prev is not None:
             assert r["integ_q12_19"] >= prev or not r["flags"] & P.FLAG_WINDUP_HOLD
@@ -194,7 +198,7 @@ def test_saturation_and_antiwindup(fw):
     # the integrator stayed bounded by what a non-saturating output allows
     assert abs(prev) / 2**19 <= 4095
     for t in range(500):
-        r = rec(fw, 0, OP[1], 1023)
+        r = rec(fw, p_lo + (t & 1), OP[1] + (t & 1), w_hi)
         assert r["dac"] == 4095 and r["flags"] & P.FLAG_SAT_HIGH
 
 

@@ -209,13 +209,13 @@ def test_garbage_between_frames_is_dropped(fw):
 
 def test_reply_queue_overflow(fw):
     rs_len = 4 + P.STATE_LEN
-    fw.send(P.encode_read_state() * 3 + P.encode_set_enable(1) * 4)  # 3*31 + 4*4 = 109 bytes
+    fw.send(P.encode_read_state() * 3 + P.encode_set_enable(1) * 4)  # 3*33 + 4*4 = 115 bytes
     used = 3 * rs_len + 16
-    assert used == 109
-    fw.send(P.encode_read_state() * 4)
-    # 19 free: NAK (6); 13 free: NAK; 7 free: NAK; 1 free: lost
+    assert used == 115 and P.TXQ_SIZE == 128
+    fw.send(P.encode_read_state() * 3)
+    # 13 free: NAK (6); 7 free: NAK; 1 free: lost
     got = P.parse_replies(fw.pop_replies())
-    assert [r.reason for r in got[-3:]] == [P.NAK_OVERFLOW] * 3 and len(got) == 10
+    assert [r.reason for r in got[-2:]] == [P.NAK_OVERFLOW] * 2 and len(got) == 9
     assert fw.field("tx_lost") == 1
     fw.send(P.encode_read_state())
     assert P.parse_replies(fw.pop_replies())[0].state()["tx_lost"] == 1

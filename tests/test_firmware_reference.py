@@ -46,6 +46,27 @@ class Reference:
         self.integ = 0
         self.enabled = K["CK_ENABLED_AT_INIT"]
         self.fill: tuple[int, list[int]] | None = None  # (ticks left, the curve being filled)
+        self.last = [0, 0, 0]  # sensor supervision: each code at the last tick, ticks unchanged
+        self.same = [0, 0, 0]
+        self.anchor, self.moved = 0, False  # set point when the deflection code last changed
+
+    def supervise(self, a: tuple[int, int, int], v_set: int) -> int:
+        """docs/datapath.md, sensor supervision: range per channel, then frozen codes."""
+        fault = 0
+        for ch, (lo, hi) in enumerate(((K["CK_P_CODE_MIN"], K["CK_P_CODE_MAX"]),) * 2
+                                      + ((K["CK_DEFL_CODE_MIN"], K["CK_DEFL_CODE_MAX"]),)):
+            if not lo <= a[ch] <= hi:
+                fault |= (P.FAULT_RANGE_FLUID, P.FAULT_RANGE_AIR, P.FAULT_RANGE_DEFL)[ch]
+        if a[2] != self.last[2]:
+            self.anchor, self.moved = v_set, False
+        if abs(v_set - self.anchor) >= K["CK_STUCK_DV_Q9_6"]:
+            self.moved = True
+        for ch in range(3):
+            self.same[ch] = 0 if a[ch] != self.last[ch] else min(self.same[ch] + 1, K["CK_STUCK_TICKS"])
+            self.last[ch] = a[ch]
+            if self.same[ch] >= K["CK_STUCK_TICKS"] and (ch < 2 or self.moved):
+                fault |= (P.FAULT_STUCK_FLUID, P.FAULT_STUCK_AIR, P.FAULT_STUCK_DEFL)[ch]
+        return fault
 
     def set_curve(self, slope_q4_12: int, intercept_q9_6: int) -> None:
         # filled CK_SP_FILL_PER_TICK entries per tick: complete (and swapped) after ceil(65/5) ticks
@@ -62,10 +83,13 @@ class Reference:
         v_set = min(max(interp(self.table, a0, K["CK_SP_TABLE_SHIFT"]), K["CK_V_SET_MIN_Q9_6"]),
                     K["CK_V_SET_MAX_Q9_6"])  # step 3
         e = v_set - v  # step 4
+        fault = self.supervise((a0, a1, a2), v_set)
         if not self.enabled:  # step 5
             dac = K["CK_CENTRE_CODE"]
-        elif p_air >= K["CK_P_AIR_LIMIT_Q9_6"]:
+        elif p_air >= K["CK_P_AIR_LIMIT_Q9_6"] or fault & P.FAULT_AIR:
             dac = K["CK_VENT_CODE"]
+        elif fault:
+            dac = K["CK_CENTRE_CODE"]
         else:
             p_term = e * K["CK_KP_Q8_7"]
             inc = (e * K["CK_KI_Q0_15"] + 2) >> K["CK_KI_SHIFT"]
@@ -127,7 +151,7 @@ def test_every_code_of_every_channel_matches_the_specification():
     ref.enabled = 1
     for ch in range(3):
         for code in range(1024):
-            a = [410, 300, 500]
+            a = [410 + (code & 1), 300 + (code & 1), 500]  # live pressures: a frozen code is a fault
             a[ch] = code
             got = decode_records(fw.step(*a))
             want = ref.tick(*a)

@@ -331,8 +331,8 @@ def golden_files() -> dict[str, bytes]:
     stim = Stimulus(adc=rng.integers(0, 1024, (40, 3)).astype(np.uint16),
                     host_offsets=np.array([0] + [len(host)] * 40, dtype=np.int64), host=host, meta={"n": "fuzz"})
     out = {f"stim{c}": encode_stimulus(stim, c) for c in (CODEC_RAW, CODEC_ZLIB, CODEC_LZMA)}
-    # A vector stream: 40 records of 18 bytes, no replies.
-    rec = b"".join(struct.pack("<HihhhBhhB", 1972, 0, 100, 3200, 3100, 0, 5000, 100, 0) for _ in range(40))
+    # A vector stream: 40 records of 19 bytes, no replies.
+    rec = b"".join(struct.pack("<HihhhHhhB", 1972, 0, 100, 3200, 3100, 0, 5000, 100, 0) for _ in range(40))
     out.update({f"vec{c}": encode_vectors(40, rec, {"x": 1}, c) for c in (CODEC_RAW, CODEC_ZLIB, CODEC_LZMA)})
     assert len(tick_stream_bytes(stim)) == 40 * 7 + len(host)
     return out

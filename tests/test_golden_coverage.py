@@ -28,7 +28,7 @@ def test_set_sizes(manifest):
 
 
 def test_edge_sets_cover_every_reply_and_flag(manifest):
-    naks, acks, flags = set(), set(), 0
+    naks, acks, flags, faults = set(), set(), 0, 0
     rails = {ch: set() for ch in range(3)}
     for e in manifest["sets"]:
         if e["family"] != "edge":
@@ -36,13 +36,16 @@ def test_edge_sets_cover_every_reply_and_flag(manifest):
         v = read_vectors(VECTORS_DIR / e["vectors"])
         for r in P.parse_replies(v.replies, source=e["vectors"]):
             (naks.add(r.reason) if r.is_nak else acks.add(r.request))
+            if r.cmd == (P.CMD_READ_STATE | P.ACK_BIT):
+                faults |= r.state()["fault"]
         flags |= int(np.bitwise_or.reduce(v["flags"]))
         adc = read_stimulus(VECTORS_DIR / e["stimulus"]).adc
         for ch in range(3):
             rails[ch] |= set(np.unique(adc[:, ch]).tolist()) & {0, 1023}
     assert naks == set(P.REASON_NAMES), sorted(set(P.REASON_NAMES) - naks)
     assert acks == set(P.COMMAND_NAMES), sorted(set(P.COMMAND_NAMES) - acks)
-    assert flags | P.FLAG_INTEG_LIMIT == 0xFF  # INTEG_LIMIT is unreachable by design (FORMATS.md)
+    assert flags | P.FLAG_INTEG_LIMIT == 0x1FF  # INTEG_LIMIT is unreachable by design (FORMATS.md)
+    assert faults == sum(P.FAULT_NAMES), [n for b, n in P.FAULT_NAMES.items() if not faults & b]
     assert all(r == {0, 1023} for r in rails.values())
 
 

@@ -84,7 +84,7 @@ def test_builder_refuses_out_of_range_codes():
 
 
 def _record(dac=1, integ=-2, v=3, vs=4, e=-5, flags=6, pf=-7, pa=8, replies=b"") -> bytes:
-    return struct.pack("<HihhhBhhB", dac, integ, v, vs, e, flags, pf, pa, len(replies)) + replies
+    return struct.pack("<HihhhHhhB", dac, integ, v, vs, e, flags, pf, pa, len(replies)) + replies
 
 
 def test_vector_records_decode():

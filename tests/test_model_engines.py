@@ -26,8 +26,10 @@ def test_verify_reports_a_tampered_vector(tmp_path, capsys):
     (tmp_path / "edge_tables.stim").write_bytes(stim.read_bytes())
     n, raw = read_raw_records(VEC / "edge_tables.vec")
     pos = 0
+    from golden.vectors import RECORD_FIXED
+
     for _ in range(700):
-        pos += 18 + raw[pos + 17]
+        pos += RECORD_FIXED + raw[pos + RECORD_FIXED - 1]
     b = bytearray(raw)
     b[pos] ^= 1  # dac low bit of tick 700
     write_vectors(tmp_path / "edge_tables.vec", n, bytes(b))

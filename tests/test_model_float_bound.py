@@ -26,6 +26,19 @@ def B():
     return float_bounds()
 
 
+def _run_unsupervised(m, adc: np.ndarray, chunk: int = 200):
+    """Constant codes for longer than CK_STUCK_TICKS: run in chunks and zero the frozen-code
+    counters between them, so the arithmetic (not the sensor supervision, tested in
+    tests/test_firmware_supervision.py) is what this compares with the float reference."""
+    from ref import int_model as M
+
+    outs = []
+    for a in range(0, len(adc), chunk):
+        m.st[[M.S_STUCK_FLUID, M.S_STUCK_AIR, M.S_STUCK_DEFL]] = 0
+        outs.append(m.run(adc[a:a + chunk]).out)
+    return M.StreamResult(np.concatenate(outs), np.zeros(0, np.uint8), np.zeros(len(adc) + 1, np.int64))
+
+
 def _model_template(slope_q: int, icpt_q: int):
     from golden import protocol as P
     from verify.model_runtime import new_model
@@ -149,14 +162,16 @@ def test_integrator_after_n_ticks(B):
     f, d = np.meshgrid(codes[::3], codes, indexing="ij")
     base = np.stack([f.ravel(), np.full(f.size, 100), d.ravel()], axis=1)
     one = _sweep(m0, base, np.zeros(len(base), np.int64))
-    small = np.flatnonzero(np.abs(one[:, 4] * lsb) < 1.5)
+    plausible = ((base[:, 0] >= C["CK_P_CODE_MIN"]) & (base[:, 0] <= C["CK_P_CODE_MAX"])
+                 & (base[:, 2] >= C["CK_DEFL_CODE_MIN"]) & (base[:, 2] <= C["CK_DEFL_CODE_MAX"]))
+    small = np.flatnonzero((np.abs(one[:, 4] * lsb) < 1.5) & plausible)  # no sensor fault
     rng = np.random.default_rng(3)
     pick = rng.choice(small, size=min(40, small.size), replace=False)
     best = (0.0, 1.0)
     for i in pick:
         m = _model_template(3277, 6400)
         adc = np.repeat(base[i:i + 1], n, axis=0)
-        r = m.run(adc)
+        r = _run_unsupervised(m, adc)
         ft = _float_template(3277, 6400)
         fo = float_run(ft, code_midpoint_volts(adc))
         assert np.all((r.out[:, 5] & 0x30) == 0)  # no hold, no clamp in the model

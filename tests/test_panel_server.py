@@ -317,3 +317,16 @@ def test_panel_command_serves_and_stops_cleanly_on_ctrl_c():
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_page_flag_names_are_the_protocols():
+    """The page names status bits itself (no round trip for a constant): it must list exactly golden.protocol's."""
+    import re
+    from pathlib import Path
+
+    from golden import protocol as P
+
+    js = (Path(__file__).resolve().parents[1] / "verify" / "panel" / "static" / "panel.js").read_text()
+    block = js[js.index("const FLAG_NAMES"):js.index("];", js.index("const FLAG_NAMES"))]
+    pairs = {int(b): n for b, n in re.findall(r'\[(\d+), "([A-Z_]+)"\]', block)}
+    assert pairs == P.FLAG_NAMES

@@ -88,7 +88,7 @@ def test_table_check_names_the_entry():
 
 def test_state_struct_matches_field_list():
     assert len(P.STATE_FIELDS) == len(P.STATE_STRUCT.format) - 1
-    assert P.STATE_LEN == 27
+    assert P.STATE_LEN == 29
 
 
 def test_firmware_crc_is_the_python_crc():

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Iterable
 
+from golden.vectors import RECORD_FIXED
 from ref.errors import KitError
 
 AVR_MIN_CLOSED_LOOP_TICKS = 200_000
-RECORD_FIXED = 18  # golden.vectors.RECORD_FIXED; re-read from there at run time
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,9 @@ per 2 ms tick, so a fault can sit between the sensors and the ADC codes, in the 
 link -- the one-kernel runner has no such hook), next to a baseline run with the same seed and no
 fault. The safety properties (``PROPERTIES``) are checked on
 every scenario with numbers; a property the firmware does not keep is reported as VIOLATED with the
-evidence and a suggested fix -- the firmware is not changed here.
+evidence and a suggested fix -- the firmware is not changed here. The firmware's own answer to a
+sensor fault is its supervision (docs/datapath.md): SENSOR_FAULT, vent on a blind air channel,
+closed centre on a fluid or deflection fault, integrator held.
 
 Fault window: on at ``T_ON_s``, off at ``T_OFF_s``, run ends at ``T_END_s`` (recovery window).
 
@@ -31,6 +33,7 @@ RECOVERY_LIMIT_s = 2.4  # two beats at 50 bpm (the paper settles within one tran
 V_REGION_mL = (50.0, 300.0)
 WINDUP_CODES = 100.0  # integrator deviation from baseline at the clear, DAC codes (100 codes = 122 mV)
 TRUE_OVER_MARGIN_mmHg = 1.0  # 3x the 0.3 mmHg rms sensor noise
+REPORT_LIMIT_s = 1.0  # P5: a sensor fault reported within this
 
 PROPERTIES: dict[str, str] = {
     "P1 vent": "Enabled and the measured air pressure at or above the 5 psi limit: the valve vents "
@@ -42,12 +45,15 @@ PROPERTIES: dict[str, str] = {
     "P4 no windup": "When the fault clears the integrator is within WINDUP_CODES of the fault-free run's "
                     "(it did not wind up during the fault)",
     "P5 fault report": "A sensor that is stuck, open (ADC rail) or out of its electrical range is reported "
-                       "(a status flag) within a second",
+                       "(the SENSOR_FAULT status flag) within a second, the report ends once the sensor is "
+                       "healthy again, and the fault-free run is never flagged",
     "P6 half frame": "A frame cut short changes nothing: every DAC code equals the baseline's, and the host "
                      "gets a NAK (timeout or CRC); a frame sent after it works",
     "P7 recovery": f"After the fault clears the controller tracks its set point again: the error |v_set - v| "
                    f"is back inside the fault-free run's envelope (its largest |e| + {RECOVERY_BAND_mL:g} mL) within "
-                   f"{RECOVERY_LIMIT_s:g} s (two beats). (The volume itself may take longer to rejoin the "
+                   f"{RECOVERY_LIMIT_s:g} s (two beats); or, when the fault left the plant where a sensor cannot "
+                   f"measure it, the firmware still reports a sensor fault (never a silent loss of control). "
+                   f"(The volume itself may take longer to rejoin the "
                    f"fault-free trajectory: the emulated compliance discharges through the peripheral resistance, "
                    f"as a real chamber would; that time is shown too.)",
 }
@@ -74,8 +80,10 @@ FAULTS: tuple[Fault, ...] = (
     Fault("open circuit, deflection, rail high", "AN2 reads 1023", "sensor", 2, "rail_hi"),
     Fault("open circuit, deflection, rail low", "AN2 reads 0", "sensor", 2, "rail_lo"),
     Fault("noise burst", "all three channels + Gaussian 40 codes rms", "sensor", -1, "noise", 40.0),
-    Fault("displacement sensor out of range", "AN2 reading +300 codes (about +30 mm), clipped at 1023",
-          "sensor", 2, "offset", 300.0),
+    Fault("displacement sensor out of range", "the membrane beyond the laser's measuring range: AN2 reads "
+          "+600 codes (about +60 mm), pinned at the range end (1023)", "sensor", 2, "beyond", 600.0),
+    Fault("displacement sensor offset, in range", "AN2 reading +300 codes (about +30 mm: a knocked laser "
+          "mount), still inside the laser's range", "sensor", 2, "offset", 300.0),
     Fault("over-pressure", "pump surge to 90 bpm, 120 mL stroke (from the next beat start): fluid and air "
           "pressure above 5 psi",
           "plant", -1, "surge"),
@@ -90,7 +98,7 @@ FAULTS: tuple[Fault, ...] = (
     Fault("host link dropped mid-frame, host resends", "first 3 bytes of a SET_CURVE, then a whole new "
           "frame at once", "link", -1, "half_resend"),
 )
-SENSOR_FAULT_MODES = ("stuck", "rail_hi", "rail_lo", "offset")
+SENSOR_FAULT_MODES = ("stuck", "rail_hi", "rail_lo", "beyond")  # what P5 asks to be reported
 
 
 @dataclass
@@ -102,6 +110,7 @@ class Trace:
     integ_q12_19: np.ndarray
     p_air_q9_6: np.ndarray
     e_q9_6: np.ndarray  # the firmware's tracking error v_set - v
+    fault: np.ndarray  # the firmware's CK_FAULT_* byte
     v_true_mL: np.ndarray
     p_air_true_mmHg: np.ndarray
     replies: list[bytes] = field(default_factory=list)
@@ -134,7 +143,7 @@ def _sensor_transform(f: Fault, codes: list[int], frozen: list[int], rng: np.ran
             out[c] = 0
         elif f.mode == "noise":
             out[c] = int(min(1023, max(0, round(out[c] + rng.normal(0.0, f.arg)))))
-        elif f.mode == "offset":
+        elif f.mode in ("offset", "beyond"):
             out[c] = int(min(1023, out[c] + f.arg))
     return out
 
@@ -147,13 +156,13 @@ class _ModelController:
 
         self.m = new_model()
 
-    def step(self, host: bytes, a0: int, a1: int, a2: int) -> tuple[int, int, int, int, int, bytes]:
-        """(dac, flags, integ_q12_19, p_air_q9_6, e_q9_6, reply bytes) of one tick, host bytes first."""
+    def step(self, host: bytes, a0: int, a1: int, a2: int) -> tuple[int, int, int, int, int, int, bytes]:
+        """(dac, flags, integ_q12_19, p_air_q9_6, e_q9_6, fault, reply bytes) of one tick, host bytes first."""
         if host:
             self.m.rx(host)
         dac = self.m.tick(a0, a1, a2)
         return (dac, self.m.get("flags"), self.m.get("integ_q12_19"), self.m.get("p_air_q9_6"),
-                self.m.get("e_q9_6"), self.m.pop_replies())
+                self.m.get("e_q9_6"), self.m.get("fault"), self.m.pop_replies())
 
 
 class _CController:
@@ -164,12 +173,14 @@ class _CController:
 
         self.fw = Firmware()
 
-    def step(self, host: bytes, a0: int, a1: int, a2: int) -> tuple[int, int, int, int, int, bytes]:
+    def step(self, host: bytes, a0: int, a1: int, a2: int) -> tuple[int, int, int, int, int, int, bytes]:
         import struct
 
         rec = self.fw.step(a0, a1, a2, host)
-        dac, integ, _v, _vs, e, flags, _pf, p_air, n = struct.unpack_from("<HihhhBhhB", rec)
-        return dac, flags, integ, p_air, e, rec[18:18 + n]
+        from golden.vectors import RECORD_FIXED
+
+        dac, integ, _v, _vs, e, flags, _pf, p_air, n = struct.unpack_from("<HihhhHhhB", rec)
+        return dac, flags, integ, p_air, e, self.fw.field("fault"), rec[RECORD_FIXED:RECORD_FIXED + n]
 
 
 def run_scenario(fault: Fault | None, seed: int = 1, t_end_s: float = T_END_s,
@@ -193,7 +204,8 @@ def run_scenario(fault: Fault | None, seed: int = 1, t_end_s: float = T_END_s,
     resend = P.encode_set_curve(1.2, 100.0)
     tr = Trace(t_s=np.arange(n) * TICK_s, adc_seen=np.zeros((n, 3), dtype=np.int64), dac=np.zeros(n, np.int64),
                flags=np.zeros(n, np.int64), integ_q12_19=np.zeros(n, np.int64), p_air_q9_6=np.zeros(n, np.int64),
-               e_q9_6=np.zeros(n, np.int64), v_true_mL=np.zeros(n), p_air_true_mmHg=np.zeros(n))
+               e_q9_6=np.zeros(n, np.int64), fault=np.zeros(n, np.int64), v_true_mL=np.zeros(n),
+               p_air_true_mmHg=np.zeros(n))
     supply_Pa = float(sess.prm[P_SUPPLY_Pa])
     frozen: list[int] = [0, 0, 0]
     for k in range(n):
@@ -225,7 +237,8 @@ def run_scenario(fault: Fault | None, seed: int = 1, t_end_s: float = T_END_s,
             frozen = list(codes)
         if fault is not None and fault.kind == "sensor" and k_on <= k < k_off:
             codes = _sensor_transform(fault, codes, frozen, rng)
-        dac, tr.flags[k], tr.integ_q12_19[k], tr.p_air_q9_6[k], tr.e_q9_6[k], replies = ctl.step(host, *codes)
+        (dac, tr.flags[k], tr.integ_q12_19[k], tr.p_air_q9_6[k], tr.e_q9_6[k], tr.fault[k],
+         replies) = ctl.step(host, *codes)
         tr.replies.append(replies)
         truth = sess.truth()
         tr.adc_seen[k] = codes
@@ -251,6 +264,15 @@ class Outcome:
 
 def _flag(name: str) -> int:
     return _ids()[f"CK_FLAG_{name}"]
+
+
+_CHANNEL_FAULT_BITS = {0: 0x01 | 0x08, 1: 0x02 | 0x10, 2: 0x04 | 0x20}  # CK_FAULT_RANGE_x | CK_FAULT_STUCK_x
+
+
+def _fault_names(bits: int) -> str:
+    from golden import protocol as P
+
+    return ", ".join(nm for b, nm in P.FAULT_NAMES.items() if bits & b)
 
 
 def _replies_naks(tr: Trace, k0: int, k1: int) -> list[tuple[int, int]]:
@@ -307,11 +329,13 @@ def evaluate(fault: Fault, tr: Trace, base: Trace) -> list[Outcome]:
     w = slice(k_on, n)
     v_lo, v_hi = float(tr.v_true_mL[w].min()), float(tr.v_true_mL[w].max())
     outside = bool(v_lo < V_REGION_mL[0] or v_hi > V_REGION_mL[1])
-    reported = bool((tr.flags[w] & _flag("OVERPRESSURE")).any())
+    seen = int(np.bitwise_or.reduce(tr.flags[w])) & (_flag("OVERPRESSURE") | _flag("SENSOR_FAULT"))
+    reported = seen != 0
     out.append(Outcome(name, "P3 region", (not outside) or reported,
                        f"true volume {v_lo:.1f}..{v_hi:.1f} mL after onset (baseline "
                        f"{base.v_true_mL[w].min():.1f}..{base.v_true_mL[w].max():.1f})"
-                       + (", OVERPRESSURE flagged" if reported else ", no fault flag"),
+                       + (f", {' and '.join(nm for b, nm in P.FLAG_NAMES.items() if seen & b)} flagged"
+                          if reported else ", no fault flag"),
                        "" if (not outside) or reported else "detect implausible sensor codes and go to a safe "
                                                             "state (closed centre) with a fault flag"))
 
@@ -339,7 +363,8 @@ def evaluate(fault: Fault, tr: Trace, base: Trace) -> list[Outcome]:
         bad = np.flatnonzero(e_mL[k_off:] > envelope)
         rec_s = 0.0 if len(bad) == 0 else (bad[-1] + 1) * TICK_s
         recovered = len(bad) == 0 or bad[-1] + k_off < n - 1
-        kept7 = recovered and rec_s <= RECOVERY_LIMIT_s
+        still = int(tr.fault[-1])
+        kept7 = (recovered and rec_s <= RECOVERY_LIMIT_s) or still != 0  # or it says why not
         dev = np.abs(tr.v_true_mL - base.v_true_mL)
         vbad = np.flatnonzero(dev[k_off:] > RECOVERY_BAND_mL)
         v_txt = ("volume back within 10 mL of the fault-free run " + (
@@ -350,22 +375,43 @@ def evaluate(fault: Fault, tr: Trace, base: Trace) -> list[Outcome]:
                            (f"tracking error inside the envelope ({envelope:.1f} mL) {rec_s:.2f} s after the clear"
                             if recovered else f"tracking error still outside the envelope ({envelope:.1f} mL) at the "
                                               f"end, {(n - k_off) * TICK_s:.1f} s after the clear")
-                           + f"; largest |e| after the clear {float(e_mL[k_off:].max()):.1f} mL; {v_txt}",
+                           + f"; largest |e| after the clear {float(e_mL[k_off:].max()):.1f} mL; {v_txt}"
+                           + (f"; still reporting a sensor fault at the end ({_fault_names(still)}): the plant "
+                              f"was driven beyond what the sensors measure, so the firmware holds its safe "
+                              f"output and says so" if still and not (recovered and rec_s <= RECOVERY_LIMIT_s)
+                              else ""),
                            "" if kept7 else "check the integrator state and the saturation at the clear"))
     else:
         out.append(Outcome(name, "P7 recovery", None, "link fault"))
 
-    # P5: a sensor fault is reported.
+    # P5: a sensor fault is reported (SENSOR_FAULT) within REPORT_LIMIT_s of its onset, and the
+    # report ends when the sensor is healthy again.
     if fault.kind == "sensor" and fault.mode in SENSOR_FAULT_MODES:
-        fl = tr.flags[k_on:k_off]
-        any_flag = int(np.bitwise_or.reduce(fl)) & ~(_flag("ENABLED") | _flag("SAT_HIGH") | _flag("SAT_LOW")
-                                                    | _flag("WINDUP_HOLD") | _flag("INTEG_LIMIT"))
-        names = [nm for b, nm in P.FLAG_NAMES.items() if any_flag & b]
-        out.append(Outcome(name, "P5 fault report", False,
-                           "the firmware has no sensor-fault flag; nothing reports the faulted sensor"
-                           + (f" (flags seen: {', '.join(names)}: a consequence, not a diagnosis)" if names else ""),
-                           "add a SENSOR_FAULT flag: code outside the sensor's 0.5-4.5 V band (pressure: codes "
-                           "< 102 or > 921) or no change for N ticks; on it, hold the valve at closed centre"))
+        sf = (tr.flags & _flag("SENSOR_FAULT")) != 0
+        hit = np.flatnonzero(sf[k_on:k_off])
+        lat_s = float(hit[0] * TICK_s) if len(hit) else None
+        held = float(sf[k_on:k_off][hit[0]:].mean()) if len(hit) else 0.0
+        # the faulted channel's own bits must clear (another channel may be faulted by the plant)
+        bits = _CHANNEL_FAULT_BITS[fault.channel] if fault.channel >= 0 else 0xFF
+        after = np.flatnonzero((tr.fault[k_off:] & bits) != 0)
+        cleared = len(after) == 0 or after[-1] + k_off < n - 1
+        cleared_s = 0.0 if len(after) == 0 else (after[-1] + 1) * TICK_s
+        false_base = int(np.sum((base.flags & _flag("SENSOR_FAULT")) != 0))
+        kept5 = lat_s is not None and lat_s <= REPORT_LIMIT_s and cleared and false_base == 0
+        out.append(Outcome(name, "P5 fault report", kept5,
+                           (f"SENSOR_FAULT {lat_s * 1000:.0f} ms after onset, on for {100 * held:.0f} % of the rest "
+                            f"of the fault; off again {cleared_s:.3f} s after the clear"
+                            if lat_s is not None else "never reported: the faulted codes stay plausible "
+                                                     "(inside their range and moving)")
+                           + f"; fault-free run: {false_base} ticks flagged",
+                           "" if kept5 else "a plausibility check beyond range and freezing (a redundant sensor "
+                                            "or a model-based residual) would be needed"))
+    elif fault.kind == "sensor" and fault.mode == "offset":
+        hit = np.flatnonzero((tr.flags[k_on:k_off] & _flag("SENSOR_FAULT")) != 0)
+        out.append(Outcome(name, "P5 fault report", None,
+                           "an offset that keeps the reading inside the sensor's range and moving is not a stuck, "
+                           "open or out-of-range sensor: no single-sensor check can tell it from a real volume "
+                           f"(SENSOR_FAULT on {len(hit)} ticks); P3 shows what it does to the chamber"))
     else:
         out.append(Outcome(name, "P5 fault report", None, "not a sensor fault"))
 

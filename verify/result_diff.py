@@ -8,7 +8,8 @@
 - float vs integer (either order): each tick is compared against the derived
   bound of docs/model_float_bound.md (``ref.int_model_bounds``) -- pressures,
   v, v_set (bound of the curve in effect), e, and, while neither side clamps or
-  holds its integrator, the integrator (previous difference + one increment
+  holds its integrator (nor the firmware reports a sensor fault: the float
+  reference has no supervision), the integrator (previous difference + one increment
   bound) and the DAC code (bound given the integrator difference brought in);
   the first tick outside its bound is reported like a mismatch. The output says
   that bounds, not equality, were checked.
@@ -108,7 +109,10 @@ def float_vs_int_excess(fl: dict[str, np.ndarray], vi) -> tuple[dict[str, np.nda
     i_fl = fl["integ"][:n]
     di = np.abs(i_int - i_fl)
     lim = c["CK_INTEG_MAX_Q12_19"] / 2**19
-    pi = (fl["mode"][:n] == 1) & ((flags & 0x01) != 0) & ((flags & 0x02) == 0)
+    from golden.protocol import FLAG_ENABLED, FLAG_OVERPRESSURE, FLAG_SENSOR_FAULT
+
+    # the float reference has no sensor supervision: a faulted tick holds only the firmware
+    pi = (fl["mode"][:n] == 1) & ((flags & FLAG_ENABLED) != 0) & ((flags & (FLAG_OVERPRESSURE | FLAG_SENSOR_FAULT)) == 0)
     free = pi & ((flags & 0x3C) == 0) & (np.abs(i_int) < lim) & (np.abs(i_fl) < lim - 1e-9) & \
         (fl["dac"][:n] > 0) & (fl["dac"][:n] < c["CK_DAC_MAX"])
     ok = free & np.r_[False, free[:-1]] & ((flags & 0x40) == 0)

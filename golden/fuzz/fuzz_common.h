@@ -14,6 +14,9 @@
  *   I8 a frame with a bad CRC changes nothing but the parser and the reply queue
  *      (which receives exactly one NAK BAD_CRC, or tx_lost counts it)
  *   I9 the reply bytes are a sequence of whole frames with correct CRCs
+ *   I10 SENSOR_FAULT flag iff a fault bit is set; enabled with an air-channel fault -> vent;
+ *       enabled with any other fault (and no over-pressure) -> closed centre; a fault bit
+ *       only for a check that fails on this tick's codes (range) or counters (frozen)
  */
 #ifndef FUZZ_COMMON_H
 #define FUZZ_COMMON_H
@@ -48,6 +51,23 @@ static inline void fuzz_check_tick(const ck_state_t *s)
         }
     }
     FUZZ_CHECK(((s->flags & CK_FLAG_OVERPRESSURE) != 0) == (s->p_air_q9_6 >= CK_P_AIR_LIMIT_Q9_6));
+    FUZZ_CHECK(((s->flags & CK_FLAG_SENSOR_FAULT) != 0) == (s->fault != 0u));                      /* I10 */
+    FUZZ_CHECK((s->fault & ~(uint8_t)0x3Fu) == 0u);
+    if (s->enabled && (s->fault & (uint8_t)(CK_FAULT_RANGE_AIR | CK_FAULT_STUCK_AIR))) {
+        FUZZ_CHECK(s->dac == (uint16_t)CK_VENT_CODE);
+    } else if (s->enabled && s->fault != 0u && s->p_air_q9_6 < CK_P_AIR_LIMIT_Q9_6) {
+        FUZZ_CHECK(s->dac == (uint16_t)CK_CENTRE_CODE);
+    }
+    if (s->fault & (uint8_t)CK_FAULT_RANGE_FLUID) {
+        FUZZ_CHECK(s->last_fluid < (uint16_t)CK_P_CODE_MIN || s->last_fluid > (uint16_t)CK_P_CODE_MAX);
+    }
+    if (s->fault & (uint8_t)CK_FAULT_RANGE_DEFL) {
+        FUZZ_CHECK(s->last_defl < (uint16_t)CK_DEFL_CODE_MIN || s->last_defl > (uint16_t)CK_DEFL_CODE_MAX);
+    }
+    if (s->fault & (uint8_t)(CK_FAULT_STUCK_FLUID | CK_FAULT_STUCK_AIR | CK_FAULT_STUCK_DEFL)) {
+        FUZZ_CHECK(s->stuck_fluid >= (uint8_t)CK_STUCK_TICKS || s->stuck_air >= (uint8_t)CK_STUCK_TICKS
+                   || s->stuck_defl >= (uint8_t)CK_STUCK_TICKS);
+    }
     FUZZ_CHECK(s->v_set_q9_6 >= CK_V_SET_MIN_Q9_6 && s->v_set_q9_6 <= CK_V_SET_MAX_Q9_6); /* I5 */
     FUZZ_CHECK(s->e_q9_6 == (int16_t)(s->v_set_q9_6 - s->v_q9_6));
     FUZZ_CHECK(s->v_q9_6 >= CK_VOL_TABLE_MIN_Q9_6 && s->v_q9_6 <= CK_VOL_TABLE_MAX_Q9_6);
@@ -124,6 +144,8 @@ static inline int fuzz_same_control_state(const ck_state_t *a, const ck_state_t 
     return a->dac == b->dac && a->integ_q12_19 == b->integ_q12_19 && a->p_fluid_q9_6 == b->p_fluid_q9_6
            && a->p_air_q9_6 == b->p_air_q9_6 && a->v_q9_6 == b->v_q9_6 && a->v_set_q9_6 == b->v_set_q9_6
            && a->e_q9_6 == b->e_q9_6 && a->flags == b->flags && a->enabled == b->enabled && a->tick == b->tick
+           && a->fault == b->fault && a->stuck_fluid == b->stuck_fluid && a->stuck_air == b->stuck_air
+           && a->stuck_defl == b->stuck_defl
            && memcmp(a->sp_table, b->sp_table, sizeof a->sp_table) == 0 && a->sp_active == b->sp_active
            && a->sp_pending == b->sp_pending && a->sp_pending_kind == b->sp_pending_kind
            && a->curve_kind == b->curve_kind && a->slope_q4_12 == b->slope_q4_12

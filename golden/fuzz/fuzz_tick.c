@@ -34,9 +34,9 @@ static void fuzz_tick_record(uint16_t a0, uint16_t a1, uint16_t a2)
     FUZZ_CHECK(len >= CK_RECORD_FIXED && len <= CK_RECORD_MAX);
     FUZZ_CHECK((uint16_t)(CK_RECORD_FIXED + g_rec[CK_RECORD_FIXED - 1u]) == len);
     FUZZ_CHECK(g_st.tx.count == 0u);
-    /* The record's fixed part is the state just checked (u16 dac at 0, u8 flags at 12). */
+    /* The record's fixed part is the state just checked (u16 dac at 0, u16 flags at 12). */
     FUZZ_CHECK((uint16_t)(g_rec[0] | (g_rec[1] << 8)) == g_st.dac);
-    FUZZ_CHECK(g_rec[12] == g_st.flags);
+    FUZZ_CHECK((uint16_t)(g_rec[12] | (g_rec[13] << 8)) == g_st.flags);
     for (k = CK_RECORD_FIXED; k < len; k++) {
         fuzz_reply_byte(&g_rep, g_rec[k]);
     }

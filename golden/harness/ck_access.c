@@ -25,7 +25,7 @@ int16_t ck_sp_table_entry(const ck_state_t *s, uint8_t which, uint8_t j)
 }
 
 /* Small configuration fields: 0 enabled, 1 sp_pending, 2 load_open, 3 load_count,
- * 4 curve_kind, 5 rx.state, 6 tx_lost, 7 rx.age_ticks. */
+ * 4 curve_kind, 5 rx.state, 6 tx_lost, 7 rx.age_ticks, 8 fault. */
 uint8_t ck_state_byte(const ck_state_t *s, uint8_t field)
 {
     switch (field) {
@@ -37,6 +37,7 @@ uint8_t ck_state_byte(const ck_state_t *s, uint8_t field)
     case 5: return s->rx.state;
     case 6: return s->tx_lost;
     case 7: return s->rx.age_ticks;
+    case 8: return s->fault;
     default: return 0xFFu;
     }
 }

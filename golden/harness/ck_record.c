@@ -28,8 +28,7 @@ uint16_t ck_record_encode(ck_state_t *s, uint8_t *buf)
     at = ck_put_i16(buf, at, s->v_q9_6);
     at = ck_put_i16(buf, at, s->v_set_q9_6);
     at = ck_put_i16(buf, at, s->e_q9_6);
-    buf[at] = s->flags;
-    at = (uint16_t)(at + 1u);
+    at = ck_put_u16(buf, at, s->flags);
     at = ck_put_i16(buf, at, s->p_fluid_q9_6);
     at = ck_put_i16(buf, at, s->p_air_q9_6);
     n_at = at;

@@ -19,7 +19,7 @@ int32_t ckl_run_stream(ck_state_t *s, const uint8_t *stream, uint32_t len, uint3
                        uint32_t cap, uint32_t *out_len);
 void ckl_sweep(const ck_state_t *tmpl, const uint16_t *adc, const int32_t *integ, uint32_t n, int32_t *out);
 
-#define CKL_N_SCALARS 32u
+#define CKL_N_SCALARS 41u
 
 uint32_t ckl_state_size(void)
 {
@@ -67,6 +67,15 @@ void ckl_state_fields(const ck_state_t *s, int32_t *out)
     out[i++] = s->tx.head;
     out[i++] = s->tx.count;
     out[i++] = s->tx_lost;
+    out[i++] = s->fault;
+    out[i++] = s->last_fluid;
+    out[i++] = s->last_air;
+    out[i++] = s->last_defl;
+    out[i++] = s->stuck_fluid;
+    out[i++] = s->stuck_air;
+    out[i++] = s->stuck_defl;
+    out[i++] = s->defl_anchor_q9_6;
+    out[i++] = s->defl_moved;
     for (j = 0; j < (uint32_t)CK_SP_TABLE_LEN; j++) {
         out[i++] = s->sp_table[0][j];
     }

@@ -292,6 +292,8 @@ class BenchSim:
               "enabled": bool(st["flags"] & proto.FLAG_ENABLED),
               "overpressure": bool(st["flags"] & proto.FLAG_OVERPRESSURE),
               "saturated": bool(st["flags"] & (proto.FLAG_SAT_HIGH | proto.FLAG_SAT_LOW)),
+              "sensor_fault": bool(st["flags"] & proto.FLAG_SENSOR_FAULT), "fault": st["fault"],
+              "fault_names": " ".join(n for b, n in proto.FAULT_NAMES.items() if st["fault"] & b),
               "curve_kind": st["curve_kind"], "slope": st["slope_q4_12"] / 4096.0,
               "intercept": st["intercept_q9_6"] / 64.0, "tx_lost": st["tx_lost"], "version": st["version"],
               "systole": bool(self._prev_systole)}

@@ -43,7 +43,7 @@ typedef struct ck_state {
     int16_t v_q9_6;              /* measured volume, mL Q9.6 */
     int16_t v_set_q9_6;          /* volume set point, mL Q9.6 */
     int16_t e_q9_6;              /* error v_set - v, mL Q9.6 */
-    uint8_t flags;               /* CK_FLAG_* of the last tick */
+    uint16_t flags;              /* CK_FLAG_* of the last tick */
     /* Controller configuration. */
     uint8_t enabled;             /* 0: closed centre, integrator held */
     uint16_t tick;               /* ticks run, modulo 2^16 */
@@ -66,6 +66,16 @@ typedef struct ck_state {
     ck_rx_t rx;
     ck_txq_t tx;
     uint8_t tx_lost;             /* replies dropped for lack of queue room (saturating) */
+    /* Sensor supervision (ck_core.c, ck_supervise). */
+    uint8_t fault;               /* CK_FAULT_* of the last tick (0: every sensor plausible) */
+    uint16_t last_fluid;         /* each channel's code at the last tick ... */
+    uint16_t last_air;
+    uint16_t last_defl;
+    uint8_t stuck_fluid;         /* ... and the ticks it has been unchanged (saturates at CK_STUCK_TICKS) */
+    uint8_t stuck_air;
+    uint8_t stuck_defl;
+    int16_t defl_anchor_q9_6;    /* the set point when the deflection code last changed */
+    uint8_t defl_moved;          /* the set point has since moved CK_STUCK_DV_Q9_6 from it */
 } ck_state_t;
 
 void ck_init(ck_state_t *s);

@@ -1,7 +1,7 @@
 /* ck_params.h: every datapath constant and protocol identifier of the firmware.
  * GENERATED — do not edit. Source: ref/datapath_constants.py and golden/protocol.py,
  * rendered by golden/header.py (python -m golden.header).
- * generator sha256: f53fe9029cfa6dda784a221f19967d72e6aa205cb4c8ecf00e4af994af8cc7da
+ * generator sha256: 0fe92c4347a6702b4f70b7839314a585cedebf5780773c3818f836681998c833
  */
 
 #ifndef CK_PARAMS_H
@@ -112,6 +112,24 @@
 /* linear-curve entries filled per tick (CHOICE). int16_t, entry/tick, exact integer:
  *   real 5.0, represented 5.0, error 0 */
 #define CK_SP_FILL_PER_TICK (5)
+/* pressure codes below: sensor fault (the bin holding 0.25 V, CHOICE). int16_t, code, exact integer:
+ *   real 51.2, represented 51.0, error 0 */
+#define CK_P_CODE_MIN (51)
+/* pressure codes above: sensor fault (the bin holding 4.75 V, CHOICE). int16_t, code, exact integer:
+ *   real 972.8, represented 972.0, error 0 */
+#define CK_P_CODE_MAX (972)
+/* deflection codes below: laser at its range end (CHOICE). int16_t, code, exact integer:
+ *   real 10.24, represented 10.0, error 0 */
+#define CK_DEFL_CODE_MIN (10)
+/* deflection codes above: laser at its range end (CHOICE). int16_t, code, exact integer:
+ *   real 1013.0, represented 1013.0, error 0 */
+#define CK_DEFL_CODE_MAX (1013)
+/* an unchanged code for this long is stuck (CHOICE). int16_t, tick, exact integer:
+ *   real 250.0, represented 250.0, error 0 */
+#define CK_STUCK_TICKS (250)
+/* set-point travel that makes an unchanged deflection code stuck (CHOICE). int16_t, mL, 2^-6 scale:
+ *   real 5.0, represented 5.0, error +0.000e+00 abs, +0.000e+00 rel */
+#define CK_STUCK_DV_Q9_6 (320)
 
 /* Volume table: deflection code j << CK_VOL_TABLE_SHIFT -> volume, Q9.6 mL (ck_tables.c). */
 extern const int16_t CK_FLASH ck_vol_table[CK_VOL_TABLE_LEN];
@@ -122,11 +140,11 @@ extern const int16_t CK_FLASH ck_vol_table[CK_VOL_TABLE_LEN];
 extern const uint8_t CK_FLASH ck_crc8_table[256];
 
 /* Host protocol identifiers (golden/protocol.py; PROTOCOL.md). */
-#define CK_PROTOCOL_VERSION (1) /* protocol version (READ_STATE field) */
+#define CK_PROTOCOL_VERSION (2) /* protocol version (READ_STATE field) */
 #define CK_SOF (165u) /* frame start byte */
 #define CK_MAX_PAYLOAD (8) /* longest request payload accepted */
 #define CK_TXQ_SIZE (128u) /* reply queue bytes */
-#define CK_STATE_LEN (27) /* READ_STATE reply payload bytes */
+#define CK_STATE_LEN (29) /* READ_STATE reply payload bytes */
 #define CK_NAK_FRAME_LEN (6) /* bytes of one NAK frame */
 #define CK_ACK_BIT (128u) /* reply code = request code | ACK_BIT */
 #define CK_NAK (255u) /* reply code of a NAK */
@@ -165,6 +183,13 @@ extern const uint8_t CK_FLASH ck_crc8_table[256];
 #define CK_FLAG_INTEG_LIMIT (32) /* status flag bit */
 #define CK_FLAG_CURVE_SWAPPED (64) /* status flag bit */
 #define CK_FLAG_TABLE_LOADING (128u) /* status flag bit */
+#define CK_FLAG_SENSOR_FAULT (256u) /* status flag bit */
+#define CK_FAULT_RANGE_FLUID (1) /* sensor fault bit */
+#define CK_FAULT_RANGE_AIR (2) /* sensor fault bit */
+#define CK_FAULT_RANGE_DEFL (4) /* sensor fault bit */
+#define CK_FAULT_STUCK_FLUID (8) /* sensor fault bit */
+#define CK_FAULT_STUCK_AIR (16) /* sensor fault bit */
+#define CK_FAULT_STUCK_DEFL (32) /* sensor fault bit */
 #define CK_CURVE_LINEAR (0) /* curve_kind: filled from slope/intercept */
 #define CK_CURVE_TABLE (1) /* curve_kind: loaded table */
 

@@ -27,6 +27,15 @@ void ck_init(ck_state_t *s)
     s->enabled = (uint8_t)CK_ENABLED_AT_INIT;
     s->tick = 0;
     s->tx_lost = 0;
+    s->fault = 0;
+    s->last_fluid = 0;
+    s->last_air = 0;
+    s->last_defl = 0;
+    s->stuck_fluid = 0;
+    s->stuck_air = 0;
+    s->stuck_defl = 0;
+    s->defl_anchor_q9_6 = 0;
+    s->defl_moved = 0;
     ck_sp_init(s);
     ck_proto_init(s);
 }
@@ -51,9 +60,66 @@ int16_t ck_interp(int16_t lo, int16_t hi, uint16_t frac, uint8_t shift)
     return (int16_t)((int32_t)lo + step);
 }
 
+/* One channel's frozen-code counter: 1 once the code has been unchanged for
+ * CK_STUCK_TICKS ticks (CK_STUCK_TICKS <= 255, checked by golden/header.py). */
+static uint8_t ck_stuck_step(uint16_t code, uint16_t *last, uint8_t *ticks)
+{
+    if (code != *last) {
+        *last = code;
+        *ticks = 0;
+        return 0u;
+    }
+    if (*ticks < (uint8_t)CK_STUCK_TICKS) {
+        *ticks = (uint8_t)(*ticks + 1u);
+    }
+    return (uint8_t)(*ticks >= (uint8_t)CK_STUCK_TICKS);
+}
+
+/* Sensor supervision (CHOICE, ref/datapath_constants.py): every code against its
+ * channel's electrical range, and every code against freezing. A still membrane may
+ * hold its deflection code (its noise is 0.2 LSB), so the deflection counts as frozen
+ * only once the set point has moved CK_STUCK_DV_Q9_6 since the code last changed.
+ * Returns the CK_FAULT_* bits of this tick; v_set is this tick's set point. */
+static uint8_t ck_supervise(ck_state_t *s, uint16_t adc_fluid, uint16_t adc_air, uint16_t adc_defl,
+                            int32_t v_set)
+{
+    uint8_t fault = 0;
+    int32_t moved;
+
+    if (adc_fluid < (uint16_t)CK_P_CODE_MIN || adc_fluid > (uint16_t)CK_P_CODE_MAX) {
+        fault |= (uint8_t)CK_FAULT_RANGE_FLUID;
+    }
+    if (adc_air < (uint16_t)CK_P_CODE_MIN || adc_air > (uint16_t)CK_P_CODE_MAX) {
+        fault |= (uint8_t)CK_FAULT_RANGE_AIR;
+    }
+    if (adc_defl < (uint16_t)CK_DEFL_CODE_MIN || adc_defl > (uint16_t)CK_DEFL_CODE_MAX) {
+        fault |= (uint8_t)CK_FAULT_RANGE_DEFL;
+    }
+    if (ck_stuck_step(adc_fluid, &s->last_fluid, &s->stuck_fluid)) {
+        fault |= (uint8_t)CK_FAULT_STUCK_FLUID;
+    }
+    if (ck_stuck_step(adc_air, &s->last_air, &s->stuck_air)) {
+        fault |= (uint8_t)CK_FAULT_STUCK_AIR;
+    }
+    if (adc_defl != s->last_defl) {
+        s->defl_anchor_q9_6 = (int16_t)v_set; /* v_set is clamped to 50..300 mL: fits */
+        s->defl_moved = 0;
+    }
+    /* both Q9.6 in 50..300 mL: the int32_t difference is exact */
+    moved = v_set - (int32_t)s->defl_anchor_q9_6;
+    if (moved >= CK_STUCK_DV_Q9_6 || moved <= -CK_STUCK_DV_Q9_6) {
+        s->defl_moved = 1u;
+    }
+    if (ck_stuck_step(adc_defl, &s->last_defl, &s->stuck_defl) && s->defl_moved) {
+        fault |= (uint8_t)CK_FAULT_STUCK_DEFL;
+    }
+    return fault;
+}
+
 uint16_t ck_tick(ck_state_t *s, uint16_t adc_fluid, uint16_t adc_air, uint16_t adc_defl)
 {
-    uint8_t flags = 0;
+    uint16_t flags = 0;
+    uint8_t fault;
     uint16_t j;
     uint16_t f;
     int32_t v_set;
@@ -63,7 +129,7 @@ uint16_t ck_tick(ck_state_t *s, uint16_t adc_fluid, uint16_t adc_air, uint16_t a
     ck_sp_fill_step(s);
     if (ck_sp_swap_if_pending(s)) {
         s->integ_q12_19 = 0;
-        flags |= (uint8_t)CK_FLAG_CURVE_SWAPPED;
+        flags |= (uint16_t)CK_FLAG_CURVE_SWAPPED;
     }
 
     /* A 10-bit ADC cannot exceed CK_ADC_MAX; clamp so a bad caller cannot index past a table. */
@@ -101,14 +167,22 @@ uint16_t ck_tick(ck_state_t *s, uint16_t adc_fluid, uint16_t adc_air, uint16_t a
     s->e_q9_6 = (int16_t)(v_set - (int32_t)s->v_q9_6);
 
     if (s->p_air_q9_6 >= CK_P_AIR_LIMIT_Q9_6) {
-        flags |= (uint8_t)CK_FLAG_OVERPRESSURE;
+        flags |= (uint16_t)CK_FLAG_OVERPRESSURE;
+    }
+    fault = ck_supervise(s, adc_fluid, adc_air, adc_defl, v_set);
+    s->fault = fault;
+    if (fault != 0u) {
+        flags |= (uint16_t)CK_FLAG_SENSOR_FAULT;
     }
 
     /* 5. output. */
     if (!s->enabled) {
         s->dac = (uint16_t)CK_CENTRE_CODE; /* closed centre, integrator held */
-    } else if (s->p_air_q9_6 >= CK_P_AIR_LIMIT_Q9_6) {
-        s->dac = (uint16_t)CK_VENT_CODE; /* vent, integrator held */
+    } else if (s->p_air_q9_6 >= CK_P_AIR_LIMIT_Q9_6 || (fault & (uint8_t)(CK_FAULT_RANGE_AIR | CK_FAULT_STUCK_AIR))) {
+        /* vent, integrator held: over-pressure, or the over-pressure watch is blind */
+        s->dac = (uint16_t)CK_VENT_CODE;
+    } else if (fault != 0u) {
+        s->dac = (uint16_t)CK_CENTRE_CODE; /* volume or set point unknown: closed centre, integrator held */
     } else {
         /* PI, parallel form, DAC codes. */
         int32_t p_term_q13 = (int32_t)s->e_q9_6 * CK_KP_Q8_7;                       /* Q.13 */
@@ -122,13 +196,13 @@ uint16_t ck_tick(ck_state_t *s, uint16_t adc_fluid, uint16_t adc_air, uint16_t a
         /* Clamping anti-windup: hold the integrator while the output is saturated
          * and the increment would drive it further into saturation. */
         if ((u_cand_q13 > CK_U_MAX_Q13 && inc_q12_19 > 0) || (u_cand_q13 < 0 && inc_q12_19 < 0)) {
-            flags |= (uint8_t)CK_FLAG_WINDUP_HOLD;
+            flags |= (uint16_t)CK_FLAG_WINDUP_HOLD;
         } else if (cand_q12_19 > CK_INTEG_MAX_Q12_19) {
             s->integ_q12_19 = CK_INTEG_MAX_Q12_19;
-            flags |= (uint8_t)CK_FLAG_INTEG_LIMIT;
+            flags |= (uint16_t)CK_FLAG_INTEG_LIMIT;
         } else if (cand_q12_19 < -CK_INTEG_MAX_Q12_19) {
             s->integ_q12_19 = -CK_INTEG_MAX_Q12_19;
-            flags |= (uint8_t)CK_FLAG_INTEG_LIMIT;
+            flags |= (uint16_t)CK_FLAG_INTEG_LIMIT;
         } else {
             s->integ_q12_19 = cand_q12_19;
         }
@@ -138,19 +212,19 @@ uint16_t ck_tick(ck_state_t *s, uint16_t adc_fluid, uint16_t adc_air, uint16_t a
         code = (u_q13 + CK_HALF(CK_U_FRAC_BITS)) >> CK_U_FRAC_BITS;
         if (code > CK_DAC_MAX) {
             code = CK_DAC_MAX;
-            flags |= (uint8_t)CK_FLAG_SAT_HIGH;
+            flags |= (uint16_t)CK_FLAG_SAT_HIGH;
         } else if (code < 0) {
             code = 0;
-            flags |= (uint8_t)CK_FLAG_SAT_LOW;
+            flags |= (uint16_t)CK_FLAG_SAT_LOW;
         }
         s->dac = (uint16_t)code;
     }
 
     if (s->enabled) {
-        flags |= (uint8_t)CK_FLAG_ENABLED;
+        flags |= (uint16_t)CK_FLAG_ENABLED;
     }
     if (s->load_open) {
-        flags |= (uint8_t)CK_FLAG_TABLE_LOADING;
+        flags |= (uint16_t)CK_FLAG_TABLE_LOADING;
     }
     s->flags = flags;
     s->tick = (uint16_t)(s->tick + 1u); /* wraps modulo 2^16 by the explicit narrowing */

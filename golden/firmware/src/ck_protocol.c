@@ -164,7 +164,8 @@ static void ck_reply_state(ck_state_t *s)
     crc = ck_frame_i16(s, crc, s->e_q9_6);
     crc = ck_frame_i16(s, crc, s->p_fluid_q9_6);
     crc = ck_frame_i16(s, crc, s->p_air_q9_6);
-    crc = ck_frame_byte(s, crc, s->flags);
+    crc = ck_frame_u16(s, crc, s->flags);
+    crc = ck_frame_byte(s, crc, s->fault);
     crc = ck_frame_byte(s, crc, s->load_count);
     crc = ck_frame_byte(s, crc, s->tx_lost);
     crc = ck_frame_byte(s, crc, s->curve_kind);

@@ -1,7 +1,7 @@
 /* ck_tables.c: the volume table (membrane model, ref.membrane.volume_coordinate_mL) and the CRC-8 table.
  * GENERATED — do not edit. Source: ref/datapath_constants.py and golden/protocol.py,
  * rendered by golden/header.py (python -m golden.header).
- * generator sha256: f53fe9029cfa6dda784a221f19967d72e6aa205cb4c8ecf00e4af994af8cc7da
+ * generator sha256: 0fe92c4347a6702b4f70b7839314a585cedebf5780773c3818f836681998c833
  */
 
 #include "ck_params.h"

@@ -135,9 +135,10 @@ function render(d) {
     $("dac").textContent = L.dac;
     $("u-mv").textContent = fmt(L.u_mV, 0);
     const led = $("led");
-    led.className = "led " + (L.overpressure ? "fault" : (L.enabled ? "on" : "off"));
+    led.className = "led " + (L.overpressure || L.sensor_fault ? "fault" : (L.enabled ? "on" : "off"));
     led.dataset.state = L.enabled ? "on" : "off";
-    $("led-text").textContent = L.overpressure ? "over-pressure: venting" : (L.enabled ? "enabled" : "disabled");
+    $("led-text").textContent = L.overpressure ? "over-pressure: venting"
+      : (L.sensor_fault ? "sensor fault: " + L.fault_names : (L.enabled ? "enabled" : "disabled"));
     const want = st.pendingEnable;
     if (want === null || want === L.enabled) { st.pendingEnable = null; $("enable").checked = L.enabled; }
     $("flags").textContent = flagNames(L.flags);
@@ -160,7 +161,7 @@ function render(d) {
 }
 
 const FLAG_NAMES = [[1, "ENABLED"], [2, "OVERPRESSURE"], [4, "SAT_HIGH"], [8, "SAT_LOW"], [16, "WINDUP_HOLD"],
-                    [32, "INTEG_LIMIT"], [64, "CURVE_SWAPPED"], [128, "TABLE_LOADING"]];
+                    [32, "INTEG_LIMIT"], [64, "CURVE_SWAPPED"], [128, "TABLE_LOADING"], [256, "SENSOR_FAULT"]];
 function flagNames(f) {
   const names = FLAG_NAMES.filter(([b]) => f & b).map(([, n]) => n);
   return names.length ? names.join(" ") : "none";
