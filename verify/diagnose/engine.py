@@ -11,6 +11,7 @@ left. Never: know a nominal or a family by name, read files, or draw figures.
 from __future__ import annotations
 
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,8 @@ TRAIN_FRACTION = 0.6
 MAX_FAMILIES = 3          # forward-search depth
 ALIAS_FLOORS = 0.2        # hypotheses closer than this many beat-average noise floors are tied
 MAX_NFEV = 80             # least-squares iterations per fit (a good start is always given)
+# candidate fits run concurrently on this many threads (COMPLIANCE_DIAG_THREADS overrides; 1 = serial)
+FIT_THREADS = max(1, int(os.environ.get("COMPLIANCE_DIAG_THREADS", "0") or 0) or (os.cpu_count() or 1))
 # Fallbacks when a nominal has no calibrated threshold file (stated in the output).
 DEFAULT_THRESHOLD = {"heldout_improvement": 0.10, "unexplained_chi2": 4.0}
 THRESHOLD_DIR = Path(__file__).parent / "thresholds"
@@ -256,10 +259,10 @@ class Engine:
         aliases: list[dict] = []
         remaining = list(self.candidates)
         while remaining and len(named) < MAX_FAMILIES:
-            rows = []
-            for a in remaining:
-                cand = self.fit(named + [a], start=current.theta)
-                rows.append((a, cand, self.compare(current, cand)))
+            # every candidate's fit is independent of the others: fitted concurrently (the
+            # replays and the linear algebra release the GIL), collected in candidate order
+            fits = self._map(lambda a: self.fit(named + [a], start=current.theta), remaining)
+            rows = [(a, cand, self.compare(current, cand)) for a, cand in zip(remaining, fits)]
             rows.sort(key=lambda r: -r[2]["heldout_improvement"])
             groups = self._alias_groups(current, rows)
             step_rows = [_rank_row(a, c, cmp, current, groups) for a, c, cmp in rows]
@@ -331,6 +334,17 @@ class Engine:
         return diag
 
     # ---------------------------------------------------------------- helpers
+    @staticmethod
+    def _map(fn, items: list) -> list:
+        """``[fn(x) for x in items]`` on FIT_THREADS threads (results in order; the same numbers as serially)."""
+        n = min(len(items), FIT_THREADS)
+        if n <= 1:
+            return [fn(x) for x in items]
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=n) as pool:
+            return list(pool.map(fn, items))
+
     def _alias_groups(self, current: Fit, rows) -> dict[str, list[str]]:
         """Candidates the held-out beats cannot tell apart are one group.
 
