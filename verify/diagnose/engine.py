@@ -288,7 +288,11 @@ class Engine:
             named.append(best_a)
             current = best_fit
             drop = set(group)
-            remaining = [a for a in remaining if a.key not in drop]
+            # CHOICE: later steps refit only the candidates that improved the held-out error at
+            # this step (one that did not help alone is not tried again on top of another), which
+            # halves a two-step search over fifteen families
+            helped = {a.key for a, _c, cmp in rows if cmp["heldout_improvement"] > 0.0}
+            remaining = [a for a in remaining if a.key not in drop and a.key in helped]
 
         final = current
         located_before = {ch: locate_channel(self.data, ch, nominal_fit.resid[ch], self.beats_all, self.beats_held,
