@@ -58,10 +58,11 @@ from ref.bench_params import BENCH, M_PER_IN, PA_PER_PSI, Bench
 from ref.host_commands import (CMD_ENABLE, CMD_SET_LINEAR, CMD_SET_TABLE, CONTROLLER_KINDS, EV_ORIFICE,
                                EV_PUMP, EV_SUPPLY, KIND_NAMES)
 from ref.noise import NOISE_GRID_HZ, SensorNoise, noise_at
-from ref.plant import (L_P_AIR_mmHg, L_P_FLUID_mmHg, L_Q_IN_Lmin, L_U_mV, L_W_mm, N_LOG, N_WORK, NX, X_W_mm,
-                       advance_tick, invalidate_derivative, measured_air_mmHg, measured_fluid_mmHg, measured_w_mm,
-                       new_breaks, new_work, volume_coordinate_mL)
-from ref.plant_params import (P_P_ATM_Pa, P_SUPPLY_Pa, P_ADC_CODES, P_ADC_VREF_V, P_RAIL_HI_V, P_RAIL_LO_V, P_SA_PHYS_LO,
+from ref.plant import (L_P_AIR_mmHg, L_P_FLUID_mmHg, L_Q_IN_Lmin, L_U_mV, L_W_mm, N_LOG, N_WORK, NX, X_AUG_READY,
+                       X_SPOOL_mV, X_W_mm, advance_tick, aug_needs_states, invalidate_derivative, measured_air_mmHg,
+                       measured_fluid_mmHg, measured_w_mm, new_breaks, new_work, prime_aug_states,
+                       volume_coordinate_mL)
+from ref.plant_params import (A_SKEW_AIR_s, A_SKEW_DEFL_s, A_SKEW_FLUID_s, P_P_ATM_Pa, P_SUPPLY_Pa, P_ADC_CODES, P_ADC_VREF_V, P_RAIL_HI_V, P_RAIL_LO_V, P_SA_PHYS_LO,
                               P_SF_PHYS_LO, P_SW_PHYS_LO, P_TICK_s, check_aug, nominal_aug,
                               pack_plant, set_orifice_area)
 from ref.pump import schedule_pump_change
@@ -187,6 +188,8 @@ def _loop_kernel(ctl_tick, ctl_event, ist, fst, tables, prm, aug, x, k0, n_ticks
     volts = np.zeros(3)
     codes = np.zeros(3, dtype=np.int64)
     n_ev = events.shape[0]
+    if x[X_AUG_READY] == 0.0 and aug_needs_states(aug):  # family states start from the plant state
+        prime_aug_states(k0 * tick_s, x, x[X_SPOOL_mV], prm, aug)
     for i in range(n_ticks):
         k = k0 + i
         t = k * tick_s
@@ -293,6 +296,7 @@ class LoopResult:
     bench: Bench
     seed: int
     sidecar_extra: dict = field(default_factory=dict)
+    skew_s: tuple = (0.0, 0.0, 0.0)  # channel_skew of p_fluid, p_air, w (their samples are this much late)
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -310,7 +314,7 @@ class LoopResult:
     def logger(self) -> pd.DataFrame:
         """The recording columns at the logger instants: true signals + sensor noise, before the DAQ."""
         if "logger" not in self._cache:
-            self._cache["logger"] = _logger_frame(self.log_out, self.log_t, self.noise, self.bench)
+            self._cache["logger"] = _logger_frame(self.log_out, self.log_t, self.noise, self.bench, self.skew_s)
         return self._cache["logger"]
 
     @property
@@ -332,9 +336,45 @@ class LoopResult:
         return apply_daq(self.logger, self.bench, seed=self.seed, add_noise=add_noise)
 
 
-def _logger_frame(log_out: np.ndarray, log_t: np.ndarray, noise: SensorNoise, bench: Bench) -> pd.DataFrame:
+def skew_s(aug: np.ndarray) -> tuple[float, float, float]:
+    """channel_skew's per-channel sampling offsets (p_fluid, p_air, w), seconds."""
+    return float(aug[A_SKEW_FLUID_s]), float(aug[A_SKEW_AIR_s]), float(aug[A_SKEW_DEFL_s])
+
+
+def _skewed_instants(log_t: np.ndarray, skew: Sequence[float], t_end: float) -> tuple[np.ndarray, np.ndarray]:
+    """All sampling instants (the logger's, then each skewed channel's ``t + s``) sorted, and the sort order.
+
+    CHOICE: an instant past the run's end (the last sample with a positive skew) is clipped into the
+    last step, one before 0 is sampled at the start: only the edge sample is affected.
+    """
+    blocks = [log_t] + [np.clip(log_t + s, 0.0, t_end - 1e-9) for s in skew if s != 0.0]
+    all_t = np.concatenate(blocks)
+    order = np.argsort(all_t, kind="stable")
+    return np.ascontiguousarray(all_t[order]), order
+
+
+def _unskew(log_sorted: np.ndarray, order: np.ndarray, n_log: int, skew: Sequence[float]) -> np.ndarray:
+    """The logger rows with each skewed channel's column taken from its own instants."""
+    allrows = np.empty_like(log_sorted)
+    allrows[order] = log_sorted
+    out = allrows[:n_log].copy()
+    b = 1
+    for s, col in zip(skew, (L_P_FLUID_mmHg, L_P_AIR_mmHg, L_W_mm)):
+        if s != 0.0:
+            out[:, col] = allrows[b * n_log:(b + 1) * n_log, col]
+            b += 1
+    return out
+
+
+def _logger_frame(log_out: np.ndarray, log_t: np.ndarray, noise: SensorNoise, bench: Bench,
+                  skew: Sequence[float] = (0.0, 0.0, 0.0)) -> pd.DataFrame:
     n = log_out.shape[0]
     nz = noise.at(log_t) if n else np.zeros((3, 0))
+    if n and any(s != 0.0 for s in skew):  # a skewed channel reads its sensor noise at its own instants
+        nz = nz.copy()
+        for c, s in enumerate(skew):
+            if s != 0.0:
+                nz[c] = noise.at(log_t + s)[c]
     return pd.DataFrame({
         "t_s": np.arange(n) / bench.logger.sample_rate_Hz,
         "p_fluid_mmHg": log_out[:, L_P_FLUID_mmHg] + nz[0],
@@ -406,19 +446,26 @@ def run_closed_loop(duration_s: float, events: Sequence[tuple] = (), *, bench: B
     t_log0 = t_start + logger_phase_s
     n_log = max(0, int(math.floor((t_end - t_log0) * fs_log - 1e-9)) + 1)
     log_t = t_log0 + np.arange(n_log) / fs_log
-    log_out = np.zeros((n_log, N_LOG_COLS))
+    skew = skew_s(aug)
+    log_t_run = log_t
+    if any(s != 0.0 for s in skew):  # channel_skew: the skewed channels get their own sampling instants
+        log_t_run, order = _skewed_instants(log_t, skew, t_end)
+    log_out = np.zeros((log_t_run.size, N_LOG_COLS))
     tick_out = np.zeros((n_ticks, N_TICK_COLS))
     tick_adc = np.zeros((n_ticks, 3), dtype=np.int64)
     host = np.array([initial_curve[0], initial_curve[1], 1.0 if enabled else 0.0])
     args = (plug.ist, plug.fst, plug.tables, prm, aug, x, 0, n_ticks, n_sub, ev, np.zeros(1, dtype=np.int64),
-            sn.grid, NOISE_GRID_HZ, host, log_t, np.zeros(1, dtype=np.int64), log_out, tick_out, tick_adc)
+            sn.grid, NOISE_GRID_HZ, host, log_t_run, np.zeros(1, dtype=np.int64), log_out, tick_out, tick_adc)
     if plug.tick is fc.tick and plug.event is fc.event:
         _loop_kernel_float(*args)
     else:
         _loop_kernel(plug.tick, plug.event, *args)
+    if log_t_run is not log_t:
+        log_out = _unskew(log_out, order, n_log, skew)
     return LoopResult(tick_out=tick_out[n_settle:], tick_adc=tick_adc[n_settle:], log_out=log_out, log_t=log_t,
                       noise=sn, x_final=x, t_start_s=t_start, bench=bench, seed=seed,
-                      sidecar_extra={"logger_phase_s": logger_phase_s, "n_sub": n_sub, "settle_s": t_start})
+                      sidecar_extra={"logger_phase_s": logger_phase_s, "n_sub": n_sub, "settle_s": t_start},
+                      skew_s=skew)
 
 
 class PlantSession:
@@ -440,8 +487,12 @@ class PlantSession:
         self.seed = seed
         self.prm = pack_plant(bench)
         self.aug = nominal_aug() if aug is None else check_aug(aug)
+        if any(s != 0.0 for s in skew_s(self.aug)):
+            raise NotImplementedError("channel_skew (A_SKEW_* slots) is applied by run_closed_loop's logger, "
+                                      "not by PlantSession")
         self.x = settled_state(initial_curve[0], initial_curve[1], bench, self.prm) if x0 is None \
             else _state(x0)
+        prime_aug_states(0.0, self.x, float(self.x[X_SPOOL_mV]), self.prm, self.aug)
         self.n_sub = n_sub
         self.tick_s = bench.controller.ts_s
         self.k = 0

@@ -37,9 +37,29 @@ and the scheme is cross-checked against ``ref.plant_scipy`` (solve_ivp).
 
 Augmentations (effects.md families, issue 6): every term above reads the
 ``aug`` vector of ``ref.plant_params`` (all zero = the nominal model); a family
-owns ``A_*`` slots, adds its physics inside the named term it changes, and uses
-the spare ``X_AUG0..`` states (raising ``N_INTEGRATED``) if it needs a state;
-see ``ref/plant_params.py`` for the slot list and the reserved ones.
+owns ``A_*`` slots, adds its physics inside the named term it changes behind an
+``if aug[slot] != 0.0`` branch (so the nominal arithmetic is untouched, bit for
+bit), and uses the ``X_AUG0..`` states if it needs a state; see
+``ref/plant_params.py`` for the slot list. The families with states or outside
+the right-hand side:
+- membrane_viscoelasticity ``R_v``: ``P_f - P_a = k w/A0 (+k3 w^3) + R_v dVm/dt``; with
+  ``dVm/dt = Q_in - Q_out`` and the orifice law this is the orifice with the extra linear
+  resistance ``R_v`` (closed form, ``outflow_m3s``); the fluid tap sees the same ``P_f``;
+- fluid_inertance ``L`` (outlet line): ``L dQ_out/dt = P_f - P_res - (r Q + K Q|Q|)``,
+  ``Q_out`` the RK4 state ``X_QOUT_m3s``;
+- trapped_air ``V_b0``: an isothermal bubble ``V_b = V_b0 P_atm / (P_atm + P_f)`` in the
+  hydraulic side, so ``Vm' dw/dt - dV_b/dP_f (dP_a/dt + p_el' dw/dt) = Q_in - Q_out`` is
+  solved for ``dw/dt`` together with the gas law (rhs);
+- pneumatic_line ``T_d``: the spool follows the command of ``T_d`` ago (command history
+  ``X_UHIST0..``, the tick cut at the delay's fraction, ``advance_tick``); the line's dead
+  volume ``A_PNEU_DEAD_m3`` adds to the gas volume;
+- valve_hysteresis ``b``: the spool's command passes a play of width ``b``,
+  ``u_b = clamp(u_b, u - b/2, u + b/2)`` per tick (``X_BACKLASH_mV``, ``advance_tick``);
+- sensor_lag ``tau`` per channel: ``tau dy/dt = x - y`` on the sensed value (RK4 states
+  ``X_LAG_*``); the ``measured_*`` functions (controller ADC and logger) read ``y``;
+- channel_skew: the logger samples a channel ``s`` after its instant (``ref.closed_loop``).
+The family states are primed from the plant state once (``prime_aug_states``:
+quasi-static outflow, settled filters, play and history at the command).
 
 Never: allocates inside the per-substep functions, adds sensor noise (the
 runner does, ``ref.noise``), or decides anything the controller decides.
@@ -53,9 +73,11 @@ import numpy as np
 from numba import njit
 
 from ref.plant_params import (A_AIR_LEAK_C, A_ELASTIC_K3_Pa_per_mm3, A_EXHAUST_C_REL, A_GAIN_REL_AIR,
-                              A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_GAS_N_MINUS_1, A_OFFSET_AIR_mmHg,
+                              A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_GAS_N_MINUS_1, A_INERTANCE_Pa_s2_per_m3,
+                              A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_LAG_TAU_FLUID_s, A_OFFSET_AIR_mmHg,
                               A_OFFSET_DEFL_mm, A_OFFSET_FLUID_mmHg, A_ORIF_LAMINAR_Pa_s_per_m3,
-                              A_PNEU_DEAD_m3, A_SERIES_R_Pa_s_per_m3, A_SUPPLY_DROOP_REL, P_DB_HI_mV,
+                              A_PNEU_DEAD_m3, A_PNEU_DELAY_s, A_SERIES_R_Pa_s_per_m3, A_SUPPLY_DROOP_REL,
+                              A_TRAPPED_AIR_m3, A_VALVE_BACKLASH_mV, A_VISCO_Pa_s_per_m3, P_DB_HI_mV,
                               P_DB_LO_mV, P_EXHAUST_Pa, P_INV_1MB, P_INV_EXH_SPAN, P_INV_SUP_SPAN,
                               P_K_EL_Pa_per_mm, P_ORIF_INV_K, P_ORIF_K, P_P_ATM_Pa, P_P_RES_Pa,
                               P_PUMP_NEXT_PERIOD_s, P_PUMP_NEXT_TS_s, P_PUMP_PERIOD_s, P_PUMP_T0_s,
@@ -68,12 +90,20 @@ from ref.valve import exhaust_opening, iso6358_kg_s, relief_opening, supply_open
 
 X_W_mm = 0
 X_PA_Pa = 1
-X_AUG0 = 2  # spare states X_AUG0..X_AUG0+4 for effect families
-X_SPOOL_mV = 7  # last: not integrated by RK4 (exact solution)
-NX = 8
-# States 0..N_INTEGRATED-1 go through RK4: w and P_a in the nominal model; a family
-# that uses spare states raises this to X_AUG0 + (number it uses).
-N_INTEGRATED = 2
+X_AUG0 = 2  # states X_AUG0.. of the effect families (0 and unused in the nominal model)
+X_QOUT_m3s = 2  # fluid_inertance: outflow through the outlet line (integrated)
+X_LAG_FLUID_Pa = 3  # sensor_lag: low-passed sensed fluid pressure, gauge Pa (integrated)
+X_LAG_AIR_Pa = 4  # sensor_lag: low-passed air gauge pressure, Pa (integrated)
+X_LAG_DEFL_mm = 5  # sensor_lag: low-passed deflection, mm (integrated)
+X_BACKLASH_mV = 6  # valve_hysteresis: the command after the valve's play (not integrated)
+X_SPOOL_mV = 7  # not integrated by RK4 (exact solution)
+X_AUG_READY = 8  # 1 once the family states above were primed from the plant state (prime_aug_states)
+X_UHIST0 = 9  # pneumatic_line: commands of the N_UHIST previous ticks, newest first (not integrated)
+N_UHIST = 16
+NX = X_UHIST0 + N_UHIST
+# States 0..N_INTEGRATED-1 go through RK4: w and P_a, and the family states (derivative 0 and value 0
+# in the nominal model, so w and P_a are computed exactly as with two states).
+N_INTEGRATED = 6
 W_K1, W_K2, W_K3, W_K4, W_XT, W_XNEW, W_SIDE, W_FNEW, W_FLAGS = range(9)
 N_WORK = 9
 
@@ -169,6 +199,68 @@ def gas_dp_dt(pa_Pa: float, va_m3: float, m_dot: float, dva_dt: float, prm: np.n
 
 
 @njit(cache=True, inline='always')
+def orifice_dp_Pa(q_m3s: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """Pressure drop across the peripheral resistance at flow ``q``: ``r_lin q + rho/(2A^2) q|q|``."""
+    return aug[A_ORIF_LAMINAR_Pa_s_per_m3] * q_m3s + prm[P_ORIF_K] * q_m3s * abs(q_m3s)
+
+
+@njit(cache=True, inline='always')
+def outflow_m3s(p_el_Pa: float, q_in_m3s: float, x: np.ndarray, prm: np.ndarray, aug: np.ndarray) -> float:
+    """Outflow when fluid_inertance or membrane_viscoelasticity is on (``p_el_Pa`` = P_a gauge + elastic).
+
+    fluid_inertance: the outlet line's flow is a state. membrane_viscoelasticity alone:
+    ``P_f = p_el + R_v (Q_in - Q_out)`` and ``P_f - P_res = r Q + K Q|Q|``, i.e. the orifice law
+    with the extra linear resistance R_v on ``p_el + R_v Q_in - P_res`` (closed form).
+    """
+    if aug[A_INERTANCE_Pa_s2_per_m3] != 0.0:
+        return x[X_QOUT_m3s]
+    return quasi_static_outflow_m3s(p_el_Pa, q_in_m3s, prm, aug)
+
+
+@njit(cache=True, inline='always')
+def quasi_static_outflow_m3s(p_el_Pa: float, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """The outflow without the outlet line's inertance (closed form, see ``outflow_m3s``)."""
+    rv = aug[A_VISCO_Pa_s_per_m3]
+    dp = p_el_Pa + rv * q_in_m3s - prm[P_P_RES_Pa]
+    r = aug[A_ORIF_LAMINAR_Pa_s_per_m3] + rv
+    adp = abs(dp)
+    q = 2.0 * adp / (r + math.sqrt(r * r + 4.0 * prm[P_ORIF_K] * adp))
+    return q if dp >= 0.0 else -q
+
+
+@njit(cache=True, inline='always')
+def fluid_pressure_dyn_Pa(x: np.ndarray, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """Hydraulic chamber pressure, gauge, with the membrane's viscous term ``R_v dVm/dt`` (if on)."""
+    p = fluid_pressure_Pa(x, prm, aug)
+    if aug[A_VISCO_Pa_s_per_m3] != 0.0:
+        p += aug[A_VISCO_Pa_s_per_m3] * (q_in_m3s - outflow_m3s(p, q_in_m3s, x, prm, aug))
+    return p
+
+
+@njit(cache=True, inline='always')
+def sensed_fluid_Pa(x: np.ndarray, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """What the fluid tap sees before gain/offset and sensor lag: P_f (+ series_resistance R_s Q_in)."""
+    p = fluid_pressure_dyn_Pa(x, q_in_m3s, prm, aug)
+    if aug[A_SERIES_R_Pa_s_per_m3] != 0.0:
+        p += aug[A_SERIES_R_Pa_s_per_m3] * q_in_m3s
+    return p
+
+
+@njit(cache=True, inline='always')
+def membrane_dp_Pa(x: np.ndarray, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """``P_f - P_a``: elastic pressure (+ membrane_viscoelasticity's ``R_v dVm/dt``)."""
+    if aug[A_VISCO_Pa_s_per_m3] == 0.0:
+        return elastic_pressure_Pa(x[X_W_mm], prm, aug)
+    return fluid_pressure_dyn_Pa(x, q_in_m3s, prm, aug) - (x[X_PA_Pa] - prm[P_P_ATM_Pa])
+
+
+@njit(cache=True, inline='always')
+def elastic_stiffness_Pa_per_mm(w_mm: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """``d(P_f - P_a)/dw`` of the elastic term."""
+    return prm[P_K_EL_Pa_per_mm] + 3.0 * aug[A_ELASTIC_K3_Pa_per_mm3] * w_mm * w_mm
+
+
+@njit(cache=True, inline='always')
 def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray,
         dx: np.ndarray) -> None:
     """Time derivatives of the integrated states (``dx[X_W_mm]``, ``dx[X_PA_Pa]``, spare states).
@@ -178,33 +270,103 @@ def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.nda
     w = x[X_W_mm]
     pa = x[X_PA_Pa]
     p_f = pa - prm[P_P_ATM_Pa] + elastic_pressure_Pa(w, prm, aug)
-    q_out = orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug)
-    dvm_dt = q_in_m3s - q_out
-    dx[X_W_mm] = dvm_dt / dvm_dw_m3_per_mm(w, prm)
-    va = gas_volume_m3(w, prm, aug)
-    dx[X_PA_Pa] = gas_dp_dt(pa, va, air_mass_flow_kg_s(pa, spool_mV, prm, aug), -dvm_dt, prm, aug)
+    if aug[A_INERTANCE_Pa_s2_per_m3] != 0.0 or aug[A_VISCO_Pa_s_per_m3] != 0.0:
+        q_out = outflow_m3s(p_f, q_in_m3s, x, prm, aug)
+        if aug[A_VISCO_Pa_s_per_m3] != 0.0:  # membrane_viscoelasticity: P_f - P_a = p_el + R_v dVm/dt
+            p_f += aug[A_VISCO_Pa_s_per_m3] * (q_in_m3s - q_out)
+    else:
+        q_out = orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug)
+    if aug[A_TRAPPED_AIR_m3] == 0.0:
+        dvm_dt = q_in_m3s - q_out
+        dx[X_W_mm] = dvm_dt / dvm_dw_m3_per_mm(w, prm)
+        va = gas_volume_m3(w, prm, aug)
+        dx[X_PA_Pa] = gas_dp_dt(pa, va, air_mass_flow_kg_s(pa, spool_mV, prm, aug), -dvm_dt, prm, aug)
+    else:
+        # trapped_air: an isothermal bubble V_b = V_b0 P_atm / (P_atm + P_f) in the hydraulic side, so
+        # Vm'(w) dw/dt - dV_b/dP_f dP_f/dt = Q_in - Q_out with dP_f/dt = dP_a/dt + p_el'(w) dw/dt and
+        # dP_a/dt = a + b dw/dt (gas law): solved for dw/dt (the bubble adds compliance).
+        va = gas_volume_m3(w, prm, aug)
+        m_dot = air_mass_flow_kg_s(pa, spool_mV, prm, aug)
+        d_vm = dvm_dw_m3_per_mm(w, prm)
+        n = 1.0 + aug[A_GAS_N_MINUS_1]
+        a_pa = n * prm[P_RT] * m_dot / va
+        b_pa = n * pa * d_vm / va
+        pf_abs = max(p_f + prm[P_P_ATM_Pa], 0.1 * prm[P_P_ATM_Pa])
+        s_b = -aug[A_TRAPPED_AIR_m3] * prm[P_P_ATM_Pa] / (pf_abs * pf_abs)
+        wdot = (q_in_m3s - q_out + s_b * a_pa) / (d_vm - s_b * (b_pa + elastic_stiffness_Pa_per_mm(w, prm, aug)))
+        dvm_dt = d_vm * wdot
+        dx[X_W_mm] = wdot
+        dx[X_PA_Pa] = gas_dp_dt(pa, va, m_dot, -dvm_dt, prm, aug)
     dx[X_SPOOL_mV] = 0.0  # exact, outside RK4
-    for i in range(X_AUG0, NX):
+    for i in range(X_AUG0, N_INTEGRATED):
         dx[i] = 0.0
+    if aug[A_INERTANCE_Pa_s2_per_m3] != 0.0:  # fluid_inertance: L dQ_out/dt = P_f - P_res - dP_orifice(Q_out)
+        dx[X_QOUT_m3s] = (p_f - prm[P_P_RES_Pa] - orifice_dp_Pa(q_out, prm, aug)) / aug[A_INERTANCE_Pa_s2_per_m3]
+    if aug[A_LAG_TAU_FLUID_s] != 0.0:  # sensor_lag: tau dy/dt = sensed - y
+        ps = p_f
+        if aug[A_SERIES_R_Pa_s_per_m3] != 0.0:
+            ps += aug[A_SERIES_R_Pa_s_per_m3] * q_in_m3s
+        dx[X_LAG_FLUID_Pa] = (ps - x[X_LAG_FLUID_Pa]) / aug[A_LAG_TAU_FLUID_s]
+    if aug[A_LAG_TAU_AIR_s] != 0.0:
+        dx[X_LAG_AIR_Pa] = (pa - prm[P_P_ATM_Pa] - x[X_LAG_AIR_Pa]) / aug[A_LAG_TAU_AIR_s]
+    if aug[A_LAG_TAU_DEFL_s] != 0.0:
+        dx[X_LAG_DEFL_mm] = (w - x[X_LAG_DEFL_mm]) / aug[A_LAG_TAU_DEFL_s]
 
 
 # ---- measurement layer (sensor-side effects; noise comes from the runner) -----------
+# sensor_lag: a lagged channel reads its filter state (primed by prime_aug_states), gain/offset after it.
 @njit(cache=True, inline='always')
 def measured_fluid_mmHg(t_s: float, x: np.ndarray, prm: np.ndarray, aug: np.ndarray) -> float:
-    p = fluid_pressure_Pa(x, prm, aug)
-    if aug[A_SERIES_R_Pa_s_per_m3] != 0.0:
-        p += aug[A_SERIES_R_Pa_s_per_m3] * pump_flow_m3s(t_s, prm)
+    if aug[A_LAG_TAU_FLUID_s] != 0.0:
+        p = x[X_LAG_FLUID_Pa]
+    elif aug[A_VISCO_Pa_s_per_m3] != 0.0:
+        p = sensed_fluid_Pa(x, pump_flow_m3s(t_s, prm), prm, aug)
+    else:
+        p = fluid_pressure_Pa(x, prm, aug)
+        if aug[A_SERIES_R_Pa_s_per_m3] != 0.0:
+            p += aug[A_SERIES_R_Pa_s_per_m3] * pump_flow_m3s(t_s, prm)
     return (1.0 + aug[A_GAIN_REL_FLUID]) * p / MMHG + aug[A_OFFSET_FLUID_mmHg]
 
 
 @njit(cache=True, inline='always')
 def measured_air_mmHg(x: np.ndarray, prm: np.ndarray, aug: np.ndarray) -> float:
+    if aug[A_LAG_TAU_AIR_s] != 0.0:
+        return (1.0 + aug[A_GAIN_REL_AIR]) * x[X_LAG_AIR_Pa] / MMHG + aug[A_OFFSET_AIR_mmHg]
     return (1.0 + aug[A_GAIN_REL_AIR]) * (x[X_PA_Pa] - prm[P_P_ATM_Pa]) / MMHG + aug[A_OFFSET_AIR_mmHg]
 
 
 @njit(cache=True, inline='always')
 def measured_w_mm(x: np.ndarray, aug: np.ndarray) -> float:
+    if aug[A_LAG_TAU_DEFL_s] != 0.0:
+        return (1.0 + aug[A_GAIN_REL_DEFL]) * x[X_LAG_DEFL_mm] + aug[A_OFFSET_DEFL_mm]
     return (1.0 + aug[A_GAIN_REL_DEFL]) * x[X_W_mm] + aug[A_OFFSET_DEFL_mm]
+
+
+@njit(cache=True)
+def aug_needs_states(aug: np.ndarray) -> bool:
+    """Whether a family with its own states (or command history) is on."""
+    return (aug[A_INERTANCE_Pa_s2_per_m3] != 0.0 or aug[A_LAG_TAU_FLUID_s] != 0.0 or aug[A_LAG_TAU_AIR_s] != 0.0
+            or aug[A_LAG_TAU_DEFL_s] != 0.0 or aug[A_VALVE_BACKLASH_mV] != 0.0 or aug[A_PNEU_DELAY_s] != 0.0)
+
+
+@njit(cache=True)
+def prime_aug_states(t_s: float, x: np.ndarray, u_mV: float, prm: np.ndarray, aug: np.ndarray) -> None:
+    """Start the family states from the plant state (once: ``x[X_AUG_READY]``): the outlet flow at its
+    quasi-static value, the sensor filters settled on the current readings, the valve's play and the
+    line's command history at ``u_mV``. Does nothing when no family with states is on."""
+    if x[X_AUG_READY] != 0.0 or not aug_needs_states(aug):
+        return
+    q_in = pump_flow_m3s(t_s, prm)
+    p_el = fluid_pressure_Pa(x, prm, aug)
+    if aug[A_INERTANCE_Pa_s2_per_m3] != 0.0:
+        x[X_QOUT_m3s] = quasi_static_outflow_m3s(p_el, q_in, prm, aug)
+    x[X_LAG_FLUID_Pa] = sensed_fluid_Pa(x, q_in, prm, aug)
+    x[X_LAG_AIR_Pa] = x[X_PA_Pa] - prm[P_P_ATM_Pa]
+    x[X_LAG_DEFL_mm] = x[X_W_mm]
+    x[X_BACKLASH_mV] = u_mV
+    for j in range(N_UHIST):
+        x[X_UHIST0 + j] = u_mV
+    x[X_AUG_READY] = 1.0
 
 
 # ---- integrator ------------------------------------------------------------------
@@ -265,7 +427,12 @@ def log_sample(t_s: float, x: np.ndarray, u_mV: float, prm: np.ndarray, aug: np.
     row[L_Q_IN_Lmin] = pump_flow_m3s(t_s, prm) * LMIN_PER_M3S
     row[L_U_mV] = u_mV
     row[L_SPOOL_mV] = x[X_SPOOL_mV]
-    row[L_Q_OUT_Lmin] = orifice_flow_m3s(fluid_pressure_Pa(x, prm, aug) - prm[P_P_RES_Pa], prm, aug) * LMIN_PER_M3S
+    if aug[A_INERTANCE_Pa_s2_per_m3] != 0.0 or aug[A_VISCO_Pa_s_per_m3] != 0.0:
+        row[L_Q_OUT_Lmin] = outflow_m3s(fluid_pressure_Pa(x, prm, aug), pump_flow_m3s(t_s, prm), x, prm,
+                                        aug) * LMIN_PER_M3S
+    else:
+        row[L_Q_OUT_Lmin] = orifice_flow_m3s(fluid_pressure_Pa(x, prm, aug) - prm[P_P_RES_Pa], prm,
+                                             aug) * LMIN_PER_M3S
     row[L_V_mL] = volume_coordinate_mL(x[X_W_mm], prm)
 
 
@@ -317,7 +484,51 @@ def invalidate_derivative(work: np.ndarray) -> None:
 def advance_tick(t0_s: float, tick_s: float, n_sub: int, x: np.ndarray, u_mV: float, prm: np.ndarray,
                  aug: np.ndarray, work: np.ndarray, brk: np.ndarray, log_t: np.ndarray, log_pos: np.ndarray,
                  log_out: np.ndarray) -> None:
-    """Advance ``x`` in place over one tick ``[t0, t0 + tick)`` with the command ``u`` held.
+    """Advance ``x`` in place over one tick ``[t0, t0 + tick)`` with the command ``u`` held (``_advance``).
+
+    valve_hysteresis (backlash ``b``): the spool follows the command through a play of width ``b``,
+    ``u_b = clamp(u_b, u - b/2, u + b/2)`` per tick (the command is piecewise constant, so this is
+    exact). pneumatic_line (delay ``T_d = n tick + f``): the valve acts on the chamber ``T_d`` late,
+    so the spool follows the (backlashed) command of tick ``k - n - 1`` for ``f`` and that of
+    tick ``k - n`` for the rest of the tick (the tick is cut at ``t0 + f``). The logger records the
+    command as sent.
+    """
+    h_max = tick_s / n_sub
+    if x[X_AUG_READY] == 0.0 and aug_needs_states(aug):
+        prime_aug_states(t0_s, x, u_mV, prm, aug)
+    if aug[A_VALVE_BACKLASH_mV] == 0.0 and aug[A_PNEU_DELAY_s] == 0.0:
+        _advance(t0_s, tick_s, h_max, x, u_mV, u_mV, prm, aug, work, brk, log_t, log_pos, log_out)
+        return
+    u_v = u_mV
+    if aug[A_VALVE_BACKLASH_mV] != 0.0:
+        half = 0.5 * aug[A_VALVE_BACKLASH_mV]
+        u_v = min(max(x[X_BACKLASH_mV], u_mV - half), u_mV + half)
+        x[X_BACKLASH_mV] = u_v
+    if aug[A_PNEU_DELAY_s] == 0.0:
+        _advance(t0_s, tick_s, h_max, x, u_v, u_mV, prm, aug, work, brk, log_t, log_pos, log_out)
+        return
+    nd = aug[A_PNEU_DELAY_s] / tick_s
+    n_d = min(int(math.floor(nd)), N_UHIST - 1)
+    f = min(max(nd - n_d, 0.0), 1.0) * tick_s
+    u_a = x[X_UHIST0 + n_d]  # command of tick k - n_d - 1
+    u_b = u_v if n_d == 0 else x[X_UHIST0 + n_d - 1]  # of tick k - n_d
+    for j in range(N_UHIST - 1, 0, -1):
+        x[X_UHIST0 + j] = x[X_UHIST0 + j - 1]
+    x[X_UHIST0] = u_v
+    if f <= 1e-12:
+        _advance(t0_s, tick_s, h_max, x, u_b, u_mV, prm, aug, work, brk, log_t, log_pos, log_out)
+    elif f >= tick_s - 1e-12:
+        _advance(t0_s, tick_s, h_max, x, u_a, u_mV, prm, aug, work, brk, log_t, log_pos, log_out)
+    else:
+        _advance(t0_s, f, h_max, x, u_a, u_mV, prm, aug, work, brk, log_t, log_pos, log_out)
+        _advance(t0_s + f, tick_s - f, h_max, x, u_b, u_mV, prm, aug, work, brk, log_t, log_pos, log_out)
+
+
+@njit(cache=True)
+def _advance(t0_s: float, tick_s: float, h_max: float, x: np.ndarray, u_mV: float, u_log_mV: float,
+             prm: np.ndarray, aug: np.ndarray, work: np.ndarray, brk: np.ndarray, log_t: np.ndarray,
+             log_pos: np.ndarray, log_out: np.ndarray) -> None:
+    """Advance ``x`` in place over ``[t0, t0 + tick)`` with the spool's command ``u`` held.
 
     The tick is cut at the instants where the right-hand side has a kink -- the
     spool crossing a dead-band edge (known analytically) and the pump's systole
@@ -328,7 +539,6 @@ def advance_tick(t0_s: float, tick_s: float, n_sub: int, x: np.ndarray, u_mV: fl
     if t0_s >= prm[P_PUMP_T_SWITCH_s]:
         promote_pump_setting(prm)
         work[W_FLAGS, 0] = 0.0
-    h_max = tick_s / n_sub
     us0 = x[X_SPOOL_mV]
     tau = prm[P_SPOOL_TAU_s]
     inv_tau = 1.0 / tau if tau > 0.0 else 0.0
@@ -403,7 +613,7 @@ def advance_tick(t0_s: float, tick_s: float, n_sub: int, x: np.ndarray, u_mV: fl
                         ql = 0.0
                     rk4_step(ts, dt, x, k1, u_mV + du * e_ml, u_mV + du * e_l, qml, ql, prm, aug, work, side)
                 side[X_SPOOL_mV] = u_mV + du * e_l
-                log_sample(tl, side, u_mV, prm, aug, log_out[log_pos[0]])
+                log_sample(tl, side, u_log_mV, prm, aug, log_out[log_pos[0]])
                 log_pos[0] += 1
             for i in range(N_INTEGRATED):
                 x[i] = xs[i]

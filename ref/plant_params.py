@@ -20,8 +20,12 @@ named term functions of ``ref/plant.py`` (``elastic_pressure_Pa``,
 which read that slot and reduce exactly to the nominal term at 0; (3) a family
 that needs a state uses one of the spare state slots ``X_AUG0..`` of
 ``ref/plant.py`` (derivative 0 in the nominal model). Slots listed in
-``RESERVED_SLOTS`` have their parameter plumbing but no physics yet:
-``check_aug`` refuses a non-zero value there instead of silently ignoring it.
+``RESERVED_SLOTS`` would have their parameter plumbing but no physics yet:
+``check_aug`` refuses a non-zero value there instead of silently ignoring it
+(empty since all fifteen families have physics). Two families act outside the
+right-hand side: the valve's backlash and transport delay act on the command
+the spool follows (``ref.plant.advance_tick``), channel skew on the logger's
+sampling instants (``ref.closed_loop.run_closed_loop``).
 """
 
 from __future__ import annotations
@@ -115,25 +119,27 @@ A_GAIN_REL_DEFL = 9
 A_OFFSET_FLUID_mmHg = 10
 A_OFFSET_AIR_mmHg = 11
 A_OFFSET_DEFL_mm = 12
-A_VISCO_Pa_s_per_m3 = 13  # membrane_viscoelasticity (reserved)
-A_INERTANCE_Pa_s2_per_m3 = 14  # fluid_inertance (reserved: needs an outflow state)
-A_TRAPPED_AIR_m3 = 15  # trapped_air (reserved: needs a bubble term in the volume balance)
-A_PNEU_DELAY_s = 16  # pneumatic_line (reserved)
+A_VISCO_Pa_s_per_m3 = 13  # membrane_viscoelasticity: P_f - P_a gains R_v * dVm/dt (latex damping)
+A_INERTANCE_Pa_s2_per_m3 = 14  # fluid_inertance: outlet-line inertance L, P_f - P_res - dP_orif(Q) = L dQ_out/dt
+A_TRAPPED_AIR_m3 = 15  # trapped_air: bubble volume at atmospheric pressure in the hydraulic compartment
+A_PNEU_DELAY_s = 16  # pneumatic_line: transport delay of the valve's action on the chamber
 A_PNEU_DEAD_m3 = 17  # pneumatic_line dead volume: added to the gas volume
-A_VALVE_BACKLASH_mV = 18  # valve_hysteresis (reserved)
-A_LAG_TAU_FLUID_s = 19  # sensor_lag (reserved)
+A_VALVE_BACKLASH_mV = 18  # valve_hysteresis: total backlash (play) width of the spool's command, mV
+A_LAG_TAU_FLUID_s = 19  # sensor_lag: first-order low-pass of the sensed channel (time constant)
 A_LAG_TAU_AIR_s = 20
 A_LAG_TAU_DEFL_s = 21
-A_SKEW_FLUID_s = 22  # channel_skew, logger side (reserved)
+A_SKEW_FLUID_s = 22  # channel_skew, logger side: the channel is sampled this much after the logger instant
 A_SKEW_AIR_s = 23
 A_SKEW_DEFL_s = 24
 N_AUG = 32
 
 AUG_NAMES: dict[str, int] = {k: v for k, v in globals().items() if k.startswith("A_") and isinstance(v, int)}
-RESERVED_SLOTS: tuple[int, ...] = (A_VISCO_Pa_s_per_m3, A_INERTANCE_Pa_s2_per_m3, A_TRAPPED_AIR_m3,
-                                   A_PNEU_DELAY_s, A_VALVE_BACKLASH_mV, A_LAG_TAU_FLUID_s,
-                                   A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_SKEW_FLUID_s, A_SKEW_AIR_s,
-                                   A_SKEW_DEFL_s)
+# Every slot of effects.md's families now has physics (issue 6); kept for check_aug's contract.
+RESERVED_SLOTS: tuple[int, ...] = ()
+# A negative value here has no physical meaning (an anti-damper, negative mass or bubble, a lead, ...).
+NON_NEGATIVE_SLOTS: tuple[int, ...] = (A_VISCO_Pa_s_per_m3, A_INERTANCE_Pa_s2_per_m3, A_TRAPPED_AIR_m3,
+                                       A_PNEU_DELAY_s, A_VALVE_BACKLASH_mV, A_LAG_TAU_FLUID_s,
+                                       A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s)
 
 
 def membrane_poly_m3(bench: Bench = BENCH) -> tuple[float, float, float]:
@@ -228,6 +234,9 @@ def check_aug(aug: np.ndarray) -> np.ndarray:
     for i in RESERVED_SLOTS:
         if a[i] != 0.0:
             raise NotImplementedError(f"augmentation slot {names[i]} is reserved (physics not implemented yet)")
+    for i in NON_NEGATIVE_SLOTS:
+        if a[i] < 0.0:
+            raise ValueError(f"augmentation slot {names[i]} must be >= 0, got {a[i]}")
     return a
 
 

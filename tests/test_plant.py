@@ -190,20 +190,26 @@ def test_air_mass_grows_by_the_integrated_valve_flow():
 
 
 # ---- augmentation hooks (issue 6 adds the families; the plumbing is here) ----------------------
-def test_nominal_augmentation_is_all_zero_and_reserved_slots_refuse_values():
-    from ref.plant_params import A_VISCO_Pa_s_per_m3, N_AUG, RESERVED_SLOTS, check_aug
+def test_nominal_augmentation_is_all_zero_and_no_slot_is_reserved_any_more():
+    from ref.plant_params import (A_LAG_TAU_FLUID_s, A_VISCO_Pa_s_per_m3, AUG_NAMES, N_AUG, NON_NEGATIVE_SLOTS,
+                                  RESERVED_SLOTS, check_aug)
 
     a = nominal_aug()
     assert a.shape == (N_AUG,) and not a.any()
     check_aug(a)
-    for slot in RESERVED_SLOTS:
+    assert RESERVED_SLOTS == ()  # issue 6: every family of effects.md has physics
+    for slot in AUG_NAMES.values():  # every named slot accepts a (positive) value
+        ok = nominal_aug()
+        ok[slot] = 1e-3
+        check_aug(ok)
+    for slot in NON_NEGATIVE_SLOTS:
         bad = nominal_aug()
-        bad[slot] = 1.0
-        with pytest.raises(NotImplementedError):
+        bad[slot] = -1.0
+        with pytest.raises(ValueError):
             check_aug(bad)
     with pytest.raises(ValueError):
         check_aug(np.zeros(3))
-    assert A_VISCO_Pa_s_per_m3 in RESERVED_SLOTS
+    assert A_VISCO_Pa_s_per_m3 in NON_NEGATIVE_SLOTS and A_LAG_TAU_FLUID_s in NON_NEGATIVE_SLOTS
 
 
 def test_implemented_hooks_act_through_the_named_terms():

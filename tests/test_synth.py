@@ -52,7 +52,7 @@ def test_unknown_effect_is_refused_with_the_valid_names(tmp_path, capsys):
     out = tmp_path / "o"
     assert main(["synth", "--effect", "bogus", "--seed", "1", "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert "bogus" in err and all(n in err for n in EFFECTS) and "not yet available" in err
+    assert "bogus" in err and all(n in err for n in EFFECTS) and "not yet available" not in err
     assert not out.exists()
 
 
@@ -60,6 +60,8 @@ def test_families_are_exactly_the_ones_the_plant_implements():
     from ref.plant_params import RESERVED_SLOTS, check_aug
 
     assert not set(FAMILIES) & set(NOT_YET)
+    assert NOT_YET == ()  # issue 6: all fifteen families of effects.md are implemented
+    assert len(FAMILIES) == 15
     for f in FAMILIES.values():
         if f.slot >= 0:
             assert f.slot not in RESERVED_SLOTS

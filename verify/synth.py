@@ -35,8 +35,11 @@ from ref.bench_params import BENCH, M_PER_IN, ML_PER_M3, PA_PER_MMHG, Bench
 from ref.errors import KitError
 from ref.host_commands import CMD_SET_LINEAR
 from ref.plant_params import (A_AIR_LEAK_C, A_ELASTIC_K3_Pa_per_mm3, A_EXHAUST_C_REL, A_GAIN_REL_AIR,
-                              A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_GAS_N_MINUS_1, A_ORIF_LAMINAR_Pa_s_per_m3,
-                              A_SERIES_R_Pa_s_per_m3, A_SUPPLY_DROOP_REL, N_AUG)
+                              A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_GAS_N_MINUS_1, A_INERTANCE_Pa_s2_per_m3,
+                              A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_LAG_TAU_FLUID_s, A_ORIF_LAMINAR_Pa_s_per_m3,
+                              A_PNEU_DELAY_s, A_SERIES_R_Pa_s_per_m3, A_SKEW_AIR_s, A_SKEW_DEFL_s, A_SKEW_FLUID_s,
+                              A_SUPPLY_DROOP_REL, A_TRAPPED_AIR_m3, A_VALVE_BACKLASH_mV, A_VISCO_Pa_s_per_m3,
+                              N_AUG)
 
 SYNTH_N_SUB = 4  # CHOICE: 4 RK4 steps per 2 ms tick (the diagnosis: one Heun step per 1.95 ms log sample)
 SETTLE_S = 5.0
@@ -79,11 +82,40 @@ FAMILIES: dict[str, Family] = {f.name: f for f in (
     Family("sensor_gain_offset", -1, "gain", 0.01, 1e-3, 0.15, True,
            "a gain error of one transducer, its imprint below that channel's noise; on the fluid channel the "
            "controller follows the wrong reading, so V(P) still looks right"),
+    Family("membrane_viscoelasticity", A_VISCO_Pa_s_per_m3, "R_v_Pa_s_per_m3", 2e5, 1e3, 1e8, False,
+           "a latex damping pressure R_v*dVm/dt in P_f - P_a, below the pressure noise at peak membrane flow; the "
+           "controller keeps V on the set point, and the small PV-loop opening is not visible by eye"),
+    Family("fluid_inertance", A_INERTANCE_Pa_s2_per_m3, "L_Pa_s2_per_m3", 3e6, 1e5, 1e8, False,
+           "an outlet-line inertance L (L dQ_out/dt = P_f - P_res - dP_orifice) whose ringing of P_f at the "
+           "systole edges stays below the pressure noise; the orifice damps it within a beat and the loop "
+           "regulates the volume it shifts"),
+    Family("trapped_air", A_TRAPPED_AIR_m3, "V_b0_m3", 5e-6, 1e-8, 5e-5, False,
+           "a bubble (volume V_b0 at atmospheric pressure) adding isothermal compliance to the hydraulic side; "
+           "its smoothing of P_f and deflection is below the noise, and the controller, which regulates the "
+           "membrane volume, does not see the fluid it stores"),
+    Family("pneumatic_line", A_PNEU_DELAY_s, "delay_s", 3e-3, 1e-4, 0.03, False,
+           "a transport delay of the valve's action on the chamber; the air pressure lags the command by a "
+           "few ms, a shift far below the noise of the raw residual, and the loop's integrator hides the "
+           "phase it costs"),
+    Family("valve_hysteresis", A_VALVE_BACKLASH_mV, "backlash_mV", 20.0, 0.5, 300.0, False,
+           "a spool backlash of b mV: at each command reversal the air pressure stays flat until the command "
+           "has moved b; the controller pushes through the play within a few ticks, so the flat spots are "
+           "below the air-pressure noise"),
+    Family("sensor_lag", -2, "tau_s", 2e-3, 2e-4, 0.05, False,
+           "a first-order low-pass on one transducer (controller ADC and logger alike), its delay of that "
+           "channel below the noise; on the fluid or deflection channel the controller follows the lagged "
+           "reading"),
+    Family("channel_skew", -3, "skew_s", 5e-4, 1e-5, 5e-3, True,
+           "one logged channel sampled s late (or early) relative to the logger instant: a residual "
+           "s*dx/dt below that channel's noise; the controller's ADC is not affected, so the loop is unchanged"),
 )}
 GAIN_SLOTS = {"p_fluid_mmHg": A_GAIN_REL_FLUID, "p_air_mmHg": A_GAIN_REL_AIR, "w_mm": A_GAIN_REL_DEFL}
-# Families of effects.md whose physics the plant does not implement yet (reserved slots).
-NOT_YET = ("membrane_viscoelasticity", "pneumatic_line", "fluid_inertance", "trapped_air", "valve_hysteresis",
-           "sensor_lag", "channel_skew")
+LAG_SLOTS = {"p_fluid_mmHg": A_LAG_TAU_FLUID_s, "p_air_mmHg": A_LAG_TAU_AIR_s, "w_mm": A_LAG_TAU_DEFL_s}
+SKEW_SLOTS = {"p_fluid_mmHg": A_SKEW_FLUID_s, "p_air_mmHg": A_SKEW_AIR_s, "w_mm": A_SKEW_DEFL_s}
+# Families with a channel choice: the slot per channel (the channel is drawn per recording).
+CHANNEL_SLOTS = {"sensor_gain_offset": GAIN_SLOTS, "sensor_lag": LAG_SLOTS, "channel_skew": SKEW_SLOTS}
+# Families of effects.md whose physics the plant does not implement yet (none left, issue 6).
+NOT_YET: tuple[str, ...] = ()
 EFFECTS = ("none",) + tuple(FAMILIES)
 # (estimate) parameters of bench.md and their relative uncertainty (uniform +-).
 PERTURB = {"spring_lbf_per_in": 0.20, "v_air0_mL": 0.15, "sonic_conductance_m3_per_s_Pa": 0.15,
@@ -99,8 +131,9 @@ class Synth:
 
 def check_effect(effect: str) -> str:
     if effect not in EFFECTS:
-        raise KitError(f"unknown effect; valid names: {', '.join(EFFECTS)} (not yet available, the plant has no "
-                       f"physics for them: {', '.join(NOT_YET)})", field="--effect", value=effect)
+        extra = (f" (not yet available, the plant has no physics for them: {', '.join(NOT_YET)})"
+                 if NOT_YET else "")
+        raise KitError(f"unknown effect; valid names: {', '.join(EFFECTS)}{extra}", field="--effect", value=effect)
     return effect
 
 
@@ -190,7 +223,7 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
              "operating": op, "perturbed": perturbed, "noise_rms": noise}
     if effect != "none":
         fam = FAMILIES[effect]
-        slot = GAIN_SLOTS[gain_channel] if effect == "sensor_gain_offset" else fam.slot
+        slot = CHANNEL_SLOTS[effect][gain_channel] if effect in CHANNEL_SLOTS else fam.slot
         ref = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
         val = fam.trial * (sign if fam.signed else 1.0)
         for _ in range(3):  # secant on the (nearly linear) imprint: two or three runs suffice
@@ -208,6 +241,8 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
         params = {fam.param: float(val)}
         if effect == "sensor_gain_offset":
             params = {"channel": gain_channel, "gain": float(val), "offset": 0.0}
+        elif effect in CHANNEL_SLOTS:
+            params = {"channel": gain_channel, fam.param: float(val)}
         truth.update(parameters=params, slot=int(slot), imprint_rms=imp,
                      imprint_over_noise={ch: imp[ch] / noise[ch] for ch in NOISE_CHANNELS},
                      size_rel_noise=_ratio(imp, noise), target_size_rel_noise=target, concealment=fam.how)

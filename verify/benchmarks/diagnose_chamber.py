@@ -9,7 +9,10 @@ effect each (seeds below 5000; the threshold was calibrated on seeds 5000+):
 correctly named, the planted parameter fitted within 20 %), plus
 ``chamber_detection_curve`` (accuracy per effect-size bin relative to noise).
 Full: 5 recordings per family and 10 without effect, 60 s each; quick: 1 per
-family and 2 without, 20 s each. Never: assert a goal.
+family and 2 without, 20 s each (all fifteen families of verify.synth since
+issue 6 made the last seven real: the full run is several hours on 2 cores).
+Channel-specific families (sensor_gain_offset, sensor_lag, channel_skew) are
+compared on the planted channel's hypothesis. Never: assert a goal.
 """
 
 from __future__ import annotations
@@ -50,6 +53,9 @@ def _param_ok(diag, truth: dict) -> bool | None:
     if key == "sensor_gain_offset":
         key = f"sensor_gain_offset[{par['channel']}]"
         name, true = "gain", par["gain"]
+    elif "channel" in par:  # sensor_lag, channel_skew: one hypothesis per channel, the first other parameter
+        key = f"{key}[{par['channel']}]"
+        name, true = next((k, v) for k, v in par.items() if k != "channel")
     else:
         name, true = next(iter(par.items()))
     fitted = diag.parameters["final"].get(f"{key}.{name}")
@@ -58,23 +64,46 @@ def _param_ok(diag, truth: dict) -> bool | None:
     return bool(abs(fitted["value"] - true) <= 0.2 * abs(true))
 
 
-def family_benchmark(quick: bool) -> dict:
-    from ref.recording import Recording
-    from verify.diagnose.engine import diagnose
-    from verify.diagnose.nominal.chamber import Chamber
-    from verify.synth import FAMILIES, synthesize
+def _setup(quick: bool) -> tuple[int, int, float]:
+    """(recordings per family, recordings without effect, seconds each). COMPLIANCE_CHAMBER_SAMPLE
+    ("N_FAMILY,N_NONE,SECONDS") runs a smaller sample of the same seeds; the output says which ran."""
+    import os
 
-    n_fam, n_none, dur = (1, 2, 20.0) if quick else (5, 10, 60.0)
-    rows = []
+    env = os.environ.get("COMPLIANCE_CHAMBER_SAMPLE")
+    if env:
+        try:
+            a, b, c = env.split(",")
+            return int(a), int(b), float(c)
+        except ValueError as exc:
+            from ref.errors import KitError
+
+            raise KitError("expected N_FAMILY,N_NONE,SECONDS", field="COMPLIANCE_CHAMBER_SAMPLE", value=env) from exc
+    return (1, 2, 20.0) if quick else (5, 10, 60.0)
+
+
+def family_benchmark(quick: bool) -> dict:
+    import sys
+    from types import SimpleNamespace
+
+    from verify.diagnose.bench_cases import run_cases
+    from verify.synth import FAMILIES
+
+    n_fam, n_none, dur = _setup(quick)
     cases = [(f, k) for f in FAMILIES for k in range(n_fam)] + [("none", k) for k in range(n_none)]
-    for i, (eff, k) in enumerate(cases):
-        seed = SEED0 + 100 * i + k
-        syn = synthesize(eff, seed, dur)
-        d = diagnose(Recording(syn.recording, syn.sidecar, f"synth-{eff}-{seed}"), Chamber())
-        ok = d.effect == eff
-        rows.append({"effect": eff, "seed": seed, "named": d.effect, "correct": ok,
-                     "size_rel_noise": syn.truth["size_rel_noise"],
-                     "param_ok": _param_ok(d, syn.truth) if ok and eff != "none" else None})
+    seeded = [(eff, SEED0 + 100 * i + k) for i, (eff, k) in enumerate(cases)]
+
+    def progress(r: dict) -> None:
+        print(f"  chamber case {r['effect']} seed {r['seed']}: named {r['named']} ({r['timing_s']:.0f} s)",
+              file=sys.stderr, flush=True)
+
+    rows = []
+    for r in run_cases(seeded, dur, progress=progress):
+        eff = r["effect"]
+        ok = r["named"] == eff
+        rows.append({"effect": eff, "seed": r["seed"], "named": r["named"], "correct": ok,
+                     "size_rel_noise": r["truth"]["size_rel_noise"], "seconds": round(r["timing_s"], 1),
+                     "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
+                                  if ok and eff != "none" else None)})
     eff_rows = [r for r in rows if r["effect"] != "none"]
     none_rows = [r for r in rows if r["effect"] == "none"]
     named_ok = [r for r in eff_rows if r["correct"]]

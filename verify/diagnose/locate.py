@@ -137,8 +137,10 @@ def locate_channel(data: Prepared, ch: str, r: np.ndarray, beats_all: np.ndarray
                         if "pressure_quartiles" in reg else "") + ".")
 
     # --- frequency
-    fr, pr = signals.welch_psd(r[ok], fs)
-    _, ps = signals.welch_psd(data.outputs[ch], fs)
+    # the same segment length for both spectra (a residual shorter than 8 s would otherwise get another grid)
+    seg_s = min(8.0, float(np.isfinite(r[ok]).sum()) / fs)
+    fr, pr = signals.welch_psd(r[ok], fs, seg_s)
+    _, ps = signals.welch_psd(data.outputs[ch], fs, seg_s)
     df = fr[1] - fr[0]
     bands = []
     tot_r = float(pr.sum() * df) or 1.0

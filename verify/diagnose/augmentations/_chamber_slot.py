@@ -32,3 +32,34 @@ class ChamberSlot(Augmentation):
         out = np.array(payload, dtype=float)
         out[self.slot] += float(p[self.param.name])
         return out
+
+
+class ChamberChannelSlot(Augmentation):
+    """A measurement-side chamber family with one slot per measured channel (one hypothesis each)."""
+
+    hooks = frozenset({"plant_aug"})
+    slots: ClassVar[dict[str, int]]  # recording channel -> A_* slot
+    channels_attr: ClassVar[str]  # the nominal's attribute listing the channels it offers
+
+    @classmethod
+    def variants(cls, nominal):
+        if "plant_aug" not in nominal.hooks:
+            return []
+        return [cls(ch) for ch in getattr(nominal, cls.channels_attr, ()) if ch in cls.slots]
+
+    def why_not(self, nominal):
+        return f"{nominal.name} has no hook plant_aug (a chamber-plant family)" if "plant_aug" not in nominal.hooks \
+            else f"{nominal.name} lists no channel in {self.channels_attr}"
+
+    def channel_param(self) -> Param:
+        raise NotImplementedError
+
+    def parameters(self, nominal, data):
+        return [self.channel_param()]
+
+    def apply(self, hook, payload, p, ctx):
+        if hook != "plant_aug":
+            return payload
+        out = np.array(payload, dtype=float)
+        out[self.slots[self.channel]] += float(p[self.channel_param().name])
+        return out

@@ -11,7 +11,13 @@ samples (3.9 ms; valve flow averaged over the logged commands in effect during
 the step, the spool lag as a delay) against the plant's RK4 with kink cuts per 2 ms controller tick.
 Calibrated: the bench's *(estimate)* parameters (spring, Va0, valve C, dead
 band, orifice area, spool tau). Sensor gain/offset slots are applied here in
-the measurement layer (and inverted on the measured start state).
+the measurement layer (and inverted on the measured start state), as are the
+sensor_lag slots (a Tustin first-order lag of the predicted channel, settled at
+each window start) and the channel_skew slots (the prediction read ``s`` later,
+``x + s dx/dt``). The command-side families act on the replayed spool: the
+pneumatic_line delay shifts when each tick's command acts, valve_hysteresis
+passes the commands through the play. With fluid_inertance the outlet flow is a
+third replayed state, quasi-static at each window start.
 Never: read files, fit parameters, or know a family by name.
 """
 
@@ -25,12 +31,16 @@ from numba import njit
 from ref.bench_params import BENCH, ML_PER_M3, M_PER_IN, N_PER_LBF, PA_PER_MMHG
 from ref.errors import KitError
 from verify.diagnose import signals
+from verify.diagnose.augmentations.sensor_lag import _lag_windows
 from verify.diagnose.base import Augmentation, HookContext, NominalModel, Param, Prepared
 
 
-from ref.plant import NX, X_PA_Pa, X_W_mm, elastic_pressure_Pa, rhs
-from ref.plant_params import (A_GAIN_REL_AIR, A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_OFFSET_AIR_mmHg,
-                              A_OFFSET_DEFL_mm, A_OFFSET_FLUID_mmHg, A_SERIES_R_Pa_s_per_m3, N_AUG,
+from ref.plant import (NX, X_PA_Pa, X_QOUT_m3s, X_W_mm, fluid_pressure_Pa, membrane_dp_Pa,
+                       quasi_static_outflow_m3s, rhs)
+from ref.plant_params import (A_GAIN_REL_AIR, A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_INERTANCE_Pa_s2_per_m3,
+                              A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_LAG_TAU_FLUID_s, A_OFFSET_AIR_mmHg,
+                              A_OFFSET_DEFL_mm, A_OFFSET_FLUID_mmHg, A_PNEU_DELAY_s, A_SERIES_R_Pa_s_per_m3,
+                              A_SKEW_AIR_s, A_SKEW_DEFL_s, A_SKEW_FLUID_s, A_VALVE_BACKLASH_mV, N_AUG,
                               P_DB_HI_mV, P_DB_LO_mV, P_INV_EXH_SPAN, P_INV_SUP_SPAN, P_K_EL_Pa_per_mm,
                               P_P_ATM_Pa, P_U_MAX_mV, P_VA0_m3, P_VALVE_C, P_VM_C1, pack_plant, set_orifice_area)
 
@@ -44,7 +54,7 @@ GAIN_SLOT = {PF: (A_GAIN_REL_FLUID, A_OFFSET_FLUID_mmHg), PA: (A_GAIN_REL_AIR, A
 NS = 4  # spool sub-points per model step (midpoint rule on the exact spool trajectory)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _tick_command(m, u_raw, t0_s, h, phase_s, tick_s):  # pragma: no cover
     """Command of controller tick m: the first logged sample inside it (the logger is the faster clock)."""
     b0 = phase_s + m * tick_s
@@ -55,18 +65,24 @@ def _tick_command(m, u_raw, t0_s, h, phase_s, tick_s):  # pragma: no cover
     return 0.5 * (u_raw[j - 1] + u_raw[j])
 
 
-@njit(cache=True)
-def _spool_grid(u_raw, t0_s, h, dt, n, tau_s, phase_s, tick_s, out):  # pragma: no cover
-    """Exact first-order spool response to the piecewise-constant tick commands, at NS points per step."""
-    m = int(np.floor((t0_s - phase_s) / tick_s))
+@njit(cache=True, nogil=True)
+def _spool_grid(u_raw, t0_s, h, dt, n, tau_s, phase_s, tick_s, delay_s, backlash_mV, out):  # pragma: no cover
+    """Exact first-order spool response to the piecewise-constant tick commands, at NS points per step.
+
+    The plant's command-side families (ref.plant.advance_tick): valve_hysteresis passes each tick's
+    command through a play of width ``backlash_mV``; pneumatic_line makes tick m's command act from
+    ``phase + m tick + delay_s`` (both 0 in the nominal model)."""
+    half = 0.5 * backlash_mV
+    m = int(np.floor((t0_s - phase_s - delay_s) / tick_s))
     u = _tick_command(m, u_raw, t0_s, h, phase_s, tick_s)
+    ub = u
     s = u
     ts = t0_s
     for i in range(n):
         for q in range(NS):
             t = t0_s + i * dt + (q + 0.5) * dt / NS
-            while phase_s + (m + 1) * tick_s <= t:
-                b = phase_s + (m + 1) * tick_s
+            while phase_s + delay_s + (m + 1) * tick_s <= t:
+                b = phase_s + delay_s + (m + 1) * tick_s
                 if tau_s > 0.0:
                     s = u + (s - u) * np.exp(-(b - ts) / tau_s)
                 else:
@@ -74,6 +90,9 @@ def _spool_grid(u_raw, t0_s, h, dt, n, tau_s, phase_s, tick_s, out):  # pragma: 
                 ts = b
                 m += 1
                 u = _tick_command(m, u_raw, t0_s, h, phase_s, tick_s)
+                if backlash_mV != 0.0:
+                    ub = min(max(ub, u - half), u + half)
+                    u = ub
             if tau_s > 0.0:
                 s = u + (s - u) * np.exp(-(t - ts) / tau_s)
             else:
@@ -82,26 +101,28 @@ def _spool_grid(u_raw, t0_s, h, dt, n, tau_s, phase_s, tick_s, out):  # pragma: 
             out[i, q] = s
 
 
-@njit(cache=True)
-def _stage(x, spool, i, q, prm, aug, f, tmp):  # pragma: no cover
+@njit(cache=True, nogil=True)
+def _stage(x, spool, i, q, prm, aug, f, tmp, n_int):  # pragma: no cover
     """Right-hand side with the valve flow averaged over the step's spool sub-points.
 
     The command jitters across the dead band every tick, so the flow of each sub-point's spool
     position is computed, not the flow of an averaged command (the rhs is affine in the mass flow).
+    ``n_int``: integrated states (w, P_a; + the outlet flow with fluid_inertance).
     """
-    f[X_W_mm] = 0.0
-    f[X_PA_Pa] = 0.0
+    for j in range(n_int):
+        f[j] = 0.0
     for k in range(NS):
         rhs(0.0, x, spool[i, k], q, prm, aug, tmp)
-        f[X_W_mm] += tmp[X_W_mm] / NS
-        f[X_PA_Pa] += tmp[X_PA_Pa] / NS
+        for j in range(n_int):
+            f[j] += tmp[j] / NS
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _replay(q_m3s, u_raw, t0_s, w0, pa0_Pa, starts, ends, prm, aug, tau_s, phase_s, tick_s, dt, w_out, pa_out,
-            pel_out):  # pragma: no cover
+            pel_out, delay_s, backlash_mV):  # pragma: no cover
     """Heun steps of the model grid (every other logged sample) in each window; both stages use the
-    step's sub-point spool positions (the spool is integrated exactly, not through Heun)."""
+    step's sub-point spool positions (the spool is integrated exactly, not through Heun). With
+    fluid_inertance the outlet flow is a third state, started quasi-static at each window start."""
     x = np.zeros(NX)
     x1 = np.zeros(NX)
     f1 = np.zeros(NX)
@@ -109,25 +130,29 @@ def _replay(q_m3s, u_raw, t0_s, w0, pa0_Pa, starts, ends, prm, aug, tau_s, phase
     tmp = np.zeros(NX)
     n = q_m3s.size
     spool = np.empty((n, NS))
-    _spool_grid(u_raw, t0_s, 0.5 * dt, dt, n, tau_s, phase_s, tick_s, spool)
+    _spool_grid(u_raw, t0_s, 0.5 * dt, dt, n, tau_s, phase_s, tick_s, delay_s, backlash_mV, spool)
+    inert = aug[A_INERTANCE_Pa_s2_per_m3] != 0.0
+    n_int = 3 if inert else 2
     for k in range(starts.size):
         i0 = starts[k]
         i1 = ends[k]
         x[X_W_mm] = w0[k]
         x[X_PA_Pa] = pa0_Pa[k]
+        if inert:  # the outlet flow starts quasi-static at the window start
+            x[X_QOUT_m3s] = quasi_static_outflow_m3s(fluid_pressure_Pa(x, prm, aug), q_m3s[i0], prm, aug)
         w_out[i0] = x[X_W_mm]
         pa_out[i0] = x[X_PA_Pa]
-        pel_out[i0] = elastic_pressure_Pa(x[X_W_mm], prm, aug)
+        pel_out[i0] = membrane_dp_Pa(x, q_m3s[i0], prm, aug)
         for i in range(i0, i1 - 1):
-            _stage(x, spool, i, q_m3s[i], prm, aug, f1, tmp)
-            x1[X_W_mm] = x[X_W_mm] + dt * f1[X_W_mm]
-            x1[X_PA_Pa] = x[X_PA_Pa] + dt * f1[X_PA_Pa]
-            _stage(x1, spool, i, q_m3s[i + 1], prm, aug, f2, tmp)
-            x[X_W_mm] += 0.5 * dt * (f1[X_W_mm] + f2[X_W_mm])
-            x[X_PA_Pa] += 0.5 * dt * (f1[X_PA_Pa] + f2[X_PA_Pa])
+            _stage(x, spool, i, q_m3s[i], prm, aug, f1, tmp, n_int)
+            for j in range(n_int):
+                x1[j] = x[j] + dt * f1[j]
+            _stage(x1, spool, i, q_m3s[i + 1], prm, aug, f2, tmp, n_int)
+            for j in range(n_int):
+                x[j] += 0.5 * dt * (f1[j] + f2[j])
             w_out[i + 1] = x[X_W_mm]
             pa_out[i + 1] = x[X_PA_Pa]
-            pel_out[i + 1] = elastic_pressure_Pa(x[X_W_mm], prm, aug)
+            pel_out[i + 1] = membrane_dp_Pa(x, q_m3s[i + 1], prm, aug)
 
 
 def tick_phase_s(t_s: np.ndarray, u_mV: np.ndarray, tick_s: float) -> float:
@@ -182,6 +207,9 @@ class Chamber(NominalModel):
     # the lumped-loop one (output hook) must not apply here, so no channel is listed for it.
     gain_identifiable_channels = ()
     slot_gain_channels = (PF, PA, W)
+    # the chamber's sensor_lag and channel_skew families (plant_aug slots): one hypothesis per channel
+    slot_lag_channels = (PF, PA, W)
+    slot_skew_channels = (PF, PA, W)
     lag_channels = ()
     skew_channels = ()
     shooting_beats = 1
@@ -307,17 +335,49 @@ class Chamber(NominalModel):
         w_t = np.full(n, np.nan)
         pa_t = np.full(n, np.nan)
         pel = np.full(n, np.nan)
+        # the measurement layer's lag and skew are applied to the predictions below, not in the replay
+        aug_dyn = aug.copy()
+        aug_dyn[[A_LAG_TAU_FLUID_s, A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s]] = 0.0
         _replay(data.aux["q_m3s"], data.aux["u_raw"], float(data.meta["t0_s"]), np.ascontiguousarray(w0),
-                np.ascontiguousarray(pa0 * PA_PER_MMHG + prm[P_P_ATM_Pa]), starts, ends, prm, aug,
+                np.ascontiguousarray(pa0 * PA_PER_MMHG + prm[P_P_ATM_Pa]), starts, ends, prm, aug_dyn,
                 float(theta["spool_tau_s"]), float(data.meta["tick_phase_s"]), BENCH.controller.ts_s, ctx.dt_s,
-                w_t, pa_t, pel)
+                w_t, pa_t, pel, float(aug[A_PNEU_DELAY_s]), float(aug[A_VALVE_BACKLASH_mV]))
         pa_g = (pa_t - prm[P_P_ATM_Pa]) / PA_PER_MMHG
         pf_t = pa_g + pel / PA_PER_MMHG
         if aug[A_SERIES_R_Pa_s_per_m3] != 0.0:
             pf_t = pf_t + aug[A_SERIES_R_Pa_s_per_m3] * data.aux["q_m3s"] / PA_PER_MMHG
+        # sensor_lag (the plant lags the sensed channel, before gain/offset) and channel_skew (the
+        # logger samples the channel late by s: y(t) = x(t + s), to first order x + s dx/dt)
+        for slot_lag, slot_skew, ch in ((A_LAG_TAU_FLUID_s, A_SKEW_FLUID_s, PF), (A_LAG_TAU_AIR_s, A_SKEW_AIR_s, PA),
+                                        (A_LAG_TAU_DEFL_s, A_SKEW_DEFL_s, W)):
+            if aug[slot_lag] == 0.0 and aug[slot_skew] == 0.0:
+                continue
+            x = {PF: pf_t, PA: pa_g, W: w_t}[ch]
+            if aug[slot_lag] > 0.0:
+                y = np.full_like(x, np.nan)
+                _lag_windows(np.ascontiguousarray(x), float(aug[slot_lag]), ctx.dt_s, starts, ends, y)
+                x = y
+            if aug[slot_skew] != 0.0:
+                x = _skew_windows(x, float(aug[slot_skew]), ctx.dt_s, windows)
+            if ch == PF:
+                pf_t = x
+            elif ch == PA:
+                pa_g = x
+            else:
+                w_t = x
         pf_m = g_f * pf_t + o_f
         pa_m = g_a * pa_g + o_a
         return {PF: pf_m, PA: pa_m, W: g_w * w_t + o_w, DP: pf_m - pa_m}
+
+
+def _skew_windows(x: np.ndarray, s: float, dt: float, windows: Sequence[tuple[int, int]]) -> np.ndarray:
+    """``x(t + s)`` inside each window, to first order (``x + s dx/dt``, central differences)."""
+    y = np.array(x, dtype=float)
+    for i0, i1 in windows:
+        if i1 - i0 >= 2:
+            seg = x[i0:i1]
+            y[i0:i1] = seg + s * np.gradient(seg, dt)
+    return y
 
 
 def _local(theta: Mapping[str, float], key: str) -> dict[str, float]:

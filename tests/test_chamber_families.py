@@ -1,0 +1,268 @@
+"""The seven chamber families of issue 6 that were reserved: plant physics, synthesis, diagnosis.
+
+membrane_viscoelasticity, fluid_inertance, trapped_air, pneumatic_line, valve_hysteresis,
+sensor_lag, channel_skew. Every test here is short (a few seconds of simulated loop).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ref.bench_params import BENCH, LMIN_PER_M3S, PA_PER_MMHG
+from ref.closed_loop import PlantSession, run_closed_loop
+from ref.host_commands import CMD_SET_LINEAR, EV_ORIFICE, EV_PUMP
+from ref.plant import X_PA_Pa, X_W_mm, elastic_pressure_Pa
+from ref.plant_params import (A_INERTANCE_Pa_s2_per_m3, A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_LAG_TAU_FLUID_s,
+                              A_PNEU_DELAY_s, A_SKEW_AIR_s, A_SKEW_DEFL_s, A_SKEW_FLUID_s, A_TRAPPED_AIR_m3,
+                              A_VALVE_BACKLASH_mV, A_VISCO_Pa_s_per_m3, N_AUG, RESERVED_SLOTS, nominal_aug,
+                              pack_plant)
+from ref.recording import Recording
+from verify.diagnose.base import augmentation_classes
+from verify.diagnose.engine import Engine
+from verify.diagnose.nominal.chamber import Chamber
+from verify.synth import FAMILIES, synthesize
+
+NEW = ("membrane_viscoelasticity", "fluid_inertance", "trapped_air", "pneumatic_line", "valve_hysteresis",
+       "sensor_lag", "channel_skew")
+NEW_SLOTS = (A_VISCO_Pa_s_per_m3, A_INERTANCE_Pa_s2_per_m3, A_TRAPPED_AIR_m3, A_PNEU_DELAY_s, A_VALVE_BACKLASH_mV,
+             A_LAG_TAU_FLUID_s, A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_SKEW_FLUID_s, A_SKEW_AIR_s, A_SKEW_DEFL_s)
+CH = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
+
+EVENTS = [(1.0, CMD_SET_LINEAR, 1.2, 90.0, 0.0), (1.5, EV_PUMP, 70.0, 0.33, 80.0), (2.2, EV_ORIFICE, 0.05, 0, 0)]
+
+
+def _aug(**slots) -> np.ndarray:
+    a = nominal_aug()
+    for slot, v in slots.items():
+        a[int(slot)] = v
+    return a
+
+
+def _loop(aug=None, duration=3.0, **kw):
+    return run_closed_loop(duration, settle_s=1.0, seed=4, noise=False, aug=aug, **kw)
+
+
+# ---- bit identity ------------------------------------------------------------------------------
+def test_nominal_plant_still_makes_the_committed_closed_loop_stimuli():
+    """The golden closed-loop stimuli were captured from the nominal plant: regenerated with the
+    plant as it is now (the seven families added), they must be byte-identical."""
+    import json
+
+    from golden.manifest import sha256_bytes
+    from golden.stimuli import build_set
+    from golden.stimulus import tick_stream_bytes
+    from golden.manifest import VECTORS_DIR
+
+    manifest = json.loads((VECTORS_DIR / "manifest.json").read_text())
+    for name in ("closed_staircase", "closed_events"):
+        entry = next(e for e in manifest["sets"] if e["name"] == name)
+        assert sha256_bytes(tick_stream_bytes(build_set(name))) == entry["stimulus_stream_sha256"], name
+
+
+def test_every_new_slot_at_zero_is_the_nominal_model():
+    assert RESERVED_SLOTS == ()
+    base = run_closed_loop(2.0, EVENTS, seed=3, settle_s=0.5)
+    a = nominal_aug()
+    a[list(NEW_SLOTS)] = 0.0
+    r = run_closed_loop(2.0, EVENTS, seed=3, settle_s=0.5, aug=a)
+    np.testing.assert_array_equal(r.log_out, base.log_out)
+    np.testing.assert_array_equal(r.tick_out, base.tick_out)
+    np.testing.assert_array_equal(r.recording().to_numpy(float), base.recording().to_numpy(float))
+
+
+# ---- each family shows where effects.md says --------------------------------------------------------------
+def test_sensor_lag_low_passes_its_channel_only():
+    base = _loop()
+    tau = 5e-3
+    r = _loop(_aug(**{str(A_LAG_TAU_AIR_s): tau}))
+    b, lo = base.logger, r.logger
+    # the controller does not read the air channel: the loop and the other channels are unchanged
+    for c in ("p_fluid_mmHg", "w_mm", "u_valve_mV"):
+        np.testing.assert_array_equal(lo[c].to_numpy(), b[c].to_numpy())
+    # the lagged channel is the first-order low-pass of the true one (discrete check at 512 Hz)
+    x = b["p_air_mmHg"].to_numpy()
+    y = lo["p_air_mmHg"].to_numpy()
+    dt = 1.0 / BENCH.logger.sample_rate_Hz
+    resid = y[1:] - y[:-1] - dt * (0.5 * (x[1:] + x[:-1]) - 0.5 * (y[1:] + y[:-1])) / tau
+    assert np.sqrt(np.mean(resid[100:] ** 2)) < 0.05 * np.sqrt(np.mean(np.diff(x) ** 2))
+    assert np.sqrt(np.mean((y - x) ** 2)) > 0.1  # and it is a real lag (mmHg)
+    # a lag on the fluid channel reaches the controller (it reads the lagged value)
+    rf = _loop(_aug(**{str(A_LAG_TAU_FLUID_s): tau}))
+    assert np.abs(rf.logger["u_valve_mV"].to_numpy() - b["u_valve_mV"].to_numpy()).max() > 1.0
+
+
+@pytest.mark.parametrize("slot,col", [(A_SKEW_DEFL_s, "w_mm"), (A_SKEW_FLUID_s, "p_fluid_mmHg"),
+                                      (A_SKEW_AIR_s, "p_air_mmHg")])
+def test_channel_skew_shifts_one_logged_channel_by_the_skew(slot, col):
+    base = _loop()
+    s = 1.3e-3
+    r = _loop(_aug(**{str(slot): s}))
+    b, lo = base.logger, r.logger
+    np.testing.assert_array_equal(r.tick_out, base.tick_out)  # logger side only: the loop is untouched
+    for c in CH + ("u_valve_mV", "q_in_Lmin"):
+        if c != col:
+            np.testing.assert_array_equal(lo[c].to_numpy(), b[c].to_numpy())
+    t = base.log_t
+    x = b[col].to_numpy()
+    y = lo[col].to_numpy()
+    # the skewed channel is the same signal read s later: compare with the nominal interpolated at t + s
+    from scipy.interpolate import CubicSpline
+
+    xi = CubicSpline(t, x)(t[5:-5] + s)
+    err = np.sqrt(np.mean((y[5:-5] - xi) ** 2))
+    shift = np.sqrt(np.mean((y[5:-5] - x[5:-5]) ** 2))
+    assert err < 0.1 * shift
+
+
+def test_fluid_inertance_rings_the_fluid_pressure_at_the_systole_edges():
+    base = _loop()
+    r = _loop(_aug(**{str(A_INERTANCE_Pa_s2_per_m3): 2e7}))
+    d = r.logger["p_fluid_mmHg"].to_numpy() - base.logger["p_fluid_mmHg"].to_numpy()
+    q = base.logger["q_in_Lmin"].to_numpy()
+    on = q > 1e-9
+    edges = np.flatnonzero(np.diff(on.astype(int)) != 0) + 1
+    near = np.zeros(q.size, dtype=bool)
+    fs = BENCH.logger.sample_rate_Hz
+    for e in edges:
+        near[e:e + int(0.08 * fs)] = True
+    dd = np.abs(np.diff(d, 2))  # the ringing: curvature of the imprint
+    assert dd[near[2:]].mean() > 3.0 * dd[~near[2:]].mean()
+    assert np.abs(d).max() > 1.0  # mmHg
+    # the outlet flow lags the pressure: logged true outflow differs from the quasi-static one
+    lt = r.logger_truth
+    assert np.all(np.isfinite(lt["q_out_Lmin"].to_numpy()))
+
+
+def test_valve_hysteresis_holds_the_spool_and_flattens_the_air_pressure_at_command_reversals():
+    base = _loop()
+    r = _loop(_aug(**{str(A_VALVE_BACKLASH_mV): 150.0}))
+
+    def flat_fraction(res):
+        lt = res.logger_truth
+        s = np.abs(np.diff(lt["spool_mV"].to_numpy()))
+        return float(np.mean(s < 1e-6))
+
+    assert flat_fraction(r) > 0.1 and flat_fraction(base) < 0.02  # the spool sits still in the play
+    # the hold starts where the command reverses: the command moves while the spool does not
+    lt = r.logger_truth
+    hold = np.abs(np.diff(lt["spool_mV"].to_numpy())) < 1e-6
+    du = np.abs(np.diff(lt["u_valve_mV"].to_numpy()))
+    assert du[hold].max() > 1.0
+
+
+def test_pneumatic_line_delays_the_air_pressure_response_to_a_command_step():
+    def step_response(delay):
+        aug = _aug(**{str(A_PNEU_DELAY_s): delay}) if delay else None
+        s = PlantSession(BENCH, seed=0, noise=False, aug=aug)
+        for _ in range(20):
+            s.advance(BENCH.controller.valve_centre_mV)
+        p0 = s.x[X_PA_Pa]
+        out = []
+        for _ in range(6):
+            s.advance(4500.0)
+            out.append(s.x[X_PA_Pa] - p0)
+        return np.array(out)
+
+    nom = step_response(0.0)
+    d = step_response(5e-3)  # 2.5 ticks
+    assert nom[1] > 50.0  # Pa: the nominal valve fills at once
+    assert abs(d[1]) < 0.1 * nom[1]  # 4 ms after the step nothing has arrived yet
+    assert d[5] > 0.3 * nom[3]  # and it does arrive
+
+
+def test_trapped_air_adds_compliance_to_the_hydraulic_side():
+    def swing(vb):
+        aug = _aug(**{str(A_TRAPPED_AIR_m3): vb}) if vb else None
+        s = PlantSession(BENCH, seed=0, noise=False, aug=aug)
+        pf, w = [], []
+        for _ in range(int(2.0 / BENCH.controller.ts_s)):
+            s.advance(BENCH.controller.valve_centre_mV)  # valve shut: the chamber is a passive compliance
+            tr = s.truth()
+            pf.append(tr["p_fluid_mmHg"])
+            w.append(tr["w_mm"])
+        pf, w = np.array(pf[500:]), np.array(w[500:])
+        return np.ptp(pf), np.ptp(w)
+
+    pf0, w0 = swing(0.0)
+    pf1, w1 = swing(3e-5)
+    assert pf1 < 0.98 * pf0  # P_f smoother than the membrane volume alone allows
+    assert w1 < w0  # part of the stroke goes into the bubble
+
+
+def test_membrane_viscoelasticity_puts_a_pressure_in_phase_with_the_membrane_flow():
+    rv = 3e6
+    r = _loop(_aug(**{str(A_VISCO_Pa_s_per_m3): rv}))
+    lt = r.logger_truth
+    prm = pack_plant(BENCH)
+    el = np.array([elastic_pressure_Pa(w, prm, nominal_aug()) for w in lt["w_mm"].to_numpy()])
+    dp = (lt["p_fluid_mmHg"].to_numpy() - lt["p_air_mmHg"].to_numpy()) * PA_PER_MMHG - el
+    flow = (lt["q_in_Lmin"].to_numpy() - lt["q_out_Lmin"].to_numpy()) / LMIN_PER_M3S
+    np.testing.assert_allclose(dp, rv * flow, atol=1e-6 * np.abs(rv * flow).max() + 1e-6)
+    assert np.abs(dp).max() / PA_PER_MMHG > 1.0
+
+
+# ---- synthesis -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("eff", NEW)
+def test_synth_makes_each_new_family_concealed(eff):
+    fam = FAMILIES[eff]
+    syn = synthesize(eff, 31, 8.0)
+    t = syn.truth
+    assert t["effect"] == eff and t["concealment"] == fam.how
+    par = t["parameters"]
+    name = fam.param
+    assert name in par and par[name] != 0.0
+    assert fam.lo <= abs(par[name]) <= fam.hi
+    if eff in ("sensor_lag", "channel_skew"):
+        assert par["channel"] in CH
+    assert np.isfinite(syn.recording[list(CH)].to_numpy()).all()
+    assert t["size_rel_noise"] > 0.0
+
+
+# ---- diagnosis on a clearly sized effect (a few families, restricted candidate sets) -------------
+def _named(eff: str, seed: int, others: tuple[str, ...], size: float = 3.0, dur: float = 12.0):
+    syn = synthesize(eff, seed, dur, size_rel_noise=size)
+    nom = Chamber()
+    data = nom.prepare(Recording(syn.recording, syn.sidecar, "synth"))
+    fams = [c for c in augmentation_classes() if "plant_aug" in c.hooks and c.name in (eff,) + others]
+    return syn, Engine(nom, data, families=fams).run()
+
+
+@pytest.mark.parametrize("eff,seed,others", [
+    ("fluid_inertance", 1, ("series_resistance", "membrane_viscoelasticity")),
+    ("pneumatic_line", 3, ("valve_asymmetry", "gas_polytropic")),
+    ("channel_skew", 4, ("sensor_gain_offset",)),
+    ("trapped_air", 5, ("gas_polytropic", "membrane_nonlinear_elasticity")),
+])
+def test_diagnosis_names_a_clearly_sized_new_family(eff, seed, others):
+    syn, d = _named(eff, seed, others)
+    assert d.effect == eff, [(r["key"], r["heldout_improvement_pct"]) for r in d.ranking[:4]]
+    par = syn.truth["parameters"]
+    name, true = next((k, v) for k, v in par.items() if k != "channel")
+    key = f"{eff}[{par['channel']}]" if "channel" in par else eff
+    assert abs(d.parameters["final"][f"{key}.{name}"]["value"] / true - 1) < 0.3
+
+
+def test_chamber_offers_every_new_family():
+    nom = Chamber()
+    have = {a.key for c in augmentation_classes() for a in c.variants(nom)}
+    for eff in NEW:
+        if eff in ("sensor_lag", "channel_skew"):
+            assert all(f"{eff}[{c}]" in have for c in CH)
+        else:
+            assert eff in have
+    assert N_AUG == 32 and X_W_mm == 0
+
+
+def test_benchmark_compares_the_planted_channel_hypothesis_of_channel_families():
+    from types import SimpleNamespace
+
+    from verify.benchmarks.diagnose_chamber import _param_ok
+
+    fin = {"sensor_lag[p_air_mmHg].tau_s": {"value": 2.1e-3}, "channel_skew[w_mm].skew_s": {"value": -5e-4},
+           "pneumatic_line.delay_s": {"value": 4e-3}}
+    d = SimpleNamespace(parameters={"final": fin})
+    assert _param_ok(d, {"effect": "sensor_lag", "parameters": {"channel": "p_air_mmHg", "tau_s": 2e-3}})
+    assert not _param_ok(d, {"effect": "channel_skew", "parameters": {"channel": "w_mm", "skew_s": 5e-4}})
+    assert _param_ok(d, {"effect": "sensor_lag", "parameters": {"channel": "w_mm", "tau_s": 2e-3}}) is None
+    assert _param_ok(d, {"effect": "pneumatic_line", "parameters": {"delay_s": 3.5e-3}})

@@ -1,0 +1,58 @@
+"""The chamber family benchmark's cases, synthesised and diagnosed in worker processes.
+
+One case = ``verify.synth.synthesize(effect, seed, duration)`` then the chamber
+diagnosis of that recording (the diagnosis never sees the truth; the worker returns
+both for scoring). Cases are independent, so they run on ``workers`` processes
+(default: the machine's cores; each process fits on one thread, so two cases use
+two cores). Results come back in case order whatever order the workers finish in.
+
+Never: score a case (the benchmark does), or share anything between cases but the
+numba cache on disk.
+"""
+
+from __future__ import annotations
+
+import os
+from concurrent.futures import ProcessPoolExecutor
+from typing import Callable, Sequence
+
+
+def diagnose_case(effect: str, seed: int, duration_s: float) -> dict:
+    """Synthesise one recording and diagnose it: the diagnosis's summary and the truth."""
+    from ref.recording import Recording
+    from verify.diagnose.engine import diagnose
+    from verify.diagnose.nominal.chamber import Chamber
+    from verify.synth import synthesize
+
+    syn = synthesize(effect, seed, duration_s)
+    d = diagnose(Recording(syn.recording, syn.sidecar, f"synth-{effect}-{seed}"), Chamber())
+    return {"effect": effect, "seed": seed, "named": d.effect, "effects": list(d.effects),
+            "parameters": d.parameters, "truth": syn.truth, "timing_s": d.timing_s}
+
+
+def _worker_init() -> None:
+    os.environ["COMPLIANCE_DIAG_THREADS"] = "1"  # one core per case: the pool is the parallelism
+    import verify.diagnose.engine as engine
+
+    engine.FIT_THREADS = 1
+
+
+def run_cases(cases: Sequence[tuple[str, int]], duration_s: float, workers: int | None = None,
+              progress: Callable[[dict], None] | None = None) -> list[dict]:
+    """``diagnose_case`` for every (effect, seed), on ``workers`` processes; results in case order."""
+    n = max(1, min(len(cases), workers or (os.cpu_count() or 1)))
+    if n == 1:
+        out = []
+        for eff, seed in cases:
+            out.append(diagnose_case(eff, seed, duration_s))
+            if progress:
+                progress(out[-1])
+        return out
+    with ProcessPoolExecutor(max_workers=n, initializer=_worker_init) as pool:
+        futs = [pool.submit(diagnose_case, eff, seed, duration_s) for eff, seed in cases]
+        out = []
+        for f in futs:
+            out.append(f.result())
+            if progress:
+                progress(out[-1])
+        return out
