@@ -150,3 +150,28 @@ def test_registry_uses_effects_md_names_and_reports_what_does_not_apply():
     keys = {a.key for a in eng.candidates}
     assert {"series_resistance", "fluid_inertance", "orifice_law", "membrane_nonlinear_elasticity",
             "sensor_lag[q_in_mLs]", "sensor_lag[p_central_mmHg]", "channel_skew[q_in_mLs]"} == keys
+
+
+def test_concurrent_candidate_fits_give_the_serial_result(monkeypatch):
+    """The forward search's candidates are fitted on threads: the verdict, the ranking and every
+    fitted number must be what the serial search gives."""
+    from verify.diagnose import engine as E
+
+    rec, _ = make_recording("series_resistance", 41, duration_s=40.0, size_over_noise=3.0)
+    monkeypatch.setattr(E, "FIT_THREADS", 1)
+    serial = diagnose(rec, NOM)
+    monkeypatch.setattr(E, "FIT_THREADS", 3)
+    threaded = diagnose(rec, NOM)
+    assert threaded.effects == serial.effects and threaded.parameters == serial.parameters
+    assert [r.get("heldout_improvement_pct") for r in threaded.ranking] == \
+        [r.get("heldout_improvement_pct") for r in serial.ranking]
+
+
+def test_a_bad_thread_count_names_the_variable(monkeypatch):
+    from ref.errors import KitError
+    from verify.diagnose import engine as E
+
+    monkeypatch.setattr(E, "FIT_THREADS", None)
+    monkeypatch.setenv("COMPLIANCE_DIAG_THREADS", "two")
+    with pytest.raises(KitError, match="COMPLIANCE_DIAG_THREADS.*two"):
+        E.fit_threads()

@@ -31,10 +31,9 @@ def diagnose_case(effect: str, seed: int, duration_s: float) -> dict:
 
 
 def _worker_init() -> None:
-    os.environ["COMPLIANCE_DIAG_THREADS"] = "1"  # one core per case: the pool is the parallelism
     import verify.diagnose.engine as engine
 
-    engine.FIT_THREADS = 1
+    engine.FIT_THREADS = 1  # one core per case: the pool is the parallelism
 
 
 def run_cases(cases: Sequence[tuple[str, int]], duration_s: float, workers: int | None = None,

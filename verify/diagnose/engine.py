@@ -30,8 +30,23 @@ TRAIN_FRACTION = 0.6
 MAX_FAMILIES = 3          # forward-search depth
 ALIAS_FLOORS = 0.2        # hypotheses closer than this many beat-average noise floors are tied
 MAX_NFEV = 80             # least-squares iterations per fit (a good start is always given)
-# candidate fits run concurrently on this many threads (COMPLIANCE_DIAG_THREADS overrides; 1 = serial)
-FIT_THREADS = max(1, int(os.environ.get("COMPLIANCE_DIAG_THREADS", "0") or 0) or (os.cpu_count() or 1))
+# candidate fits run concurrently on this many threads: the machine's cores unless
+# COMPLIANCE_DIAG_THREADS (a positive integer; 1 = serial) says otherwise
+FIT_THREADS: int | None = None
+
+
+def fit_threads() -> int:
+    """FIT_THREADS if set, else COMPLIANCE_DIAG_THREADS, else the core count (KitError on a bad value)."""
+    if FIT_THREADS is not None:
+        return max(1, int(FIT_THREADS))
+    env = os.environ.get("COMPLIANCE_DIAG_THREADS", "").strip()
+    if not env:
+        return os.cpu_count() or 1
+    if not env.isdigit() or int(env) < 1:
+        from ref.errors import KitError
+
+        raise KitError("must be a positive integer", field="COMPLIANCE_DIAG_THREADS", value=env)
+    return int(env)
 # Fallbacks when a nominal has no calibrated threshold file (stated in the output).
 DEFAULT_THRESHOLD = {"heldout_improvement": 0.10, "unexplained_chi2": 4.0}
 THRESHOLD_DIR = Path(__file__).parent / "thresholds"
@@ -340,8 +355,8 @@ class Engine:
     # ---------------------------------------------------------------- helpers
     @staticmethod
     def _map(fn, items: list) -> list:
-        """``[fn(x) for x in items]`` on FIT_THREADS threads (results in order; the same numbers as serially)."""
-        n = min(len(items), FIT_THREADS)
+        """``[fn(x) for x in items]`` on ``fit_threads()`` threads (results in order; the same numbers as serially)."""
+        n = min(len(items), fit_threads())
         if n <= 1:
             return [fn(x) for x in items]
         from concurrent.futures import ThreadPoolExecutor
