@@ -100,6 +100,18 @@ def parse_log(log: str, result: FuzzResult) -> FuzzResult:
     return result
 
 
+def rss_limit_mb(budget_mb: int = 1024) -> int:
+    """libFuzzer's out-of-memory limit: ``budget_mb`` above the peak RSS the fuzzer starts with.
+
+    libFuzzer checks getrusage's ru_maxrss, and Linux carries a process's peak RSS across
+    fork and execve: a fuzzer started from a Python process that has peaked at 1 GB (a test
+    worker after a large test) would report 1 GB before its first input. So the limit is
+    this process's own peak plus the budget, and a fuzzer's growth is what is limited."""
+    import resource
+
+    return budget_mb + int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024)
+
+
 def run(harness: str, runs: int, max_len: int = 512, seed: int = 1, keep_corpus: Path | None = None,
         extra_args: Sequence[str] = (), max_total_time: int | None = None, root: Path = ROOT) -> FuzzResult:
     """Run ``harness`` for ``runs`` executions (or ``max_total_time`` seconds when given)."""
@@ -112,7 +124,7 @@ def run(harness: str, runs: int, max_len: int = 512, seed: int = 1, keep_corpus:
         artifacts.mkdir()
         limit = [f"-max_total_time={max_total_time}"] if max_total_time else [f"-runs={runs}"]
         cmd = [str(exe), *limit, f"-max_len={max_len}", f"-seed={seed}", "-print_final_stats=1",
-               "-timeout=10", "-rss_limit_mb=1024", f"-artifact_prefix={artifacts}/", *extra_args,
+               "-timeout=10", f"-rss_limit_mb={rss_limit_mb()}", f"-artifact_prefix={artifacts}/", *extra_args,
                str(work), str(CORPUS_DIR / harness)]
         env = dict(os.environ, ASAN_OPTIONS="abort_on_error=0:detect_leaks=1",
                    UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1")
