@@ -96,7 +96,7 @@ MUTANTS: tuple[Mutant, ...] = (
            "if (adc_fluid <= (uint16_t)CK_P_CODE_MIN ||", "off-by-one range check",
            "the lowest plausible fluid code is called a fault"),
     Mutant("air_fault_no_vent", "firmware/src/ck_core.c",
-           "CK_P_AIR_LIMIT_Q9_6 || (fault & (uint8_t)(CK_FAULT_RANGE_AIR | CK_FAULT_STUCK_AIR))) {",
+           "CK_P_AIR_LIMIT_Q9_6 || (fault & (uint8_t)CK_FAULT_AIR)) {",
            "CK_P_AIR_LIMIT_Q9_6) {", "missing safety branch",
            "a blind over-pressure watch holds the closed centre instead of venting"),
     Mutant("enable_range", "firmware/src/ck_protocol.c", "if (p[0] > 1u) {", "if (p[0] > 2u) {",

@@ -293,6 +293,7 @@ C_IDENTIFIERS: tuple[tuple[str, int, str], ...] = (
       for r in sorted(REASON_NAMES)),
     *((f"CK_FLAG_{FLAG_NAMES[f]}", f, "status flag bit") for f in sorted(FLAG_NAMES)),
     *((f"CK_FAULT_{FAULT_NAMES[f]}", f, "sensor fault bit") for f in sorted(FAULT_NAMES)),
+    ("CK_FAULT_AIR", FAULT_AIR, "sensor fault bits that blind the over-pressure watch (vent)"),
     ("CK_CURVE_LINEAR", CURVE_LINEAR, "curve_kind: filled from slope/intercept"),
     ("CK_CURVE_TABLE", CURVE_TABLE, "curve_kind: loaded table"),
 )

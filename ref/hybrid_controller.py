@@ -385,7 +385,7 @@ def tick(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, adc0: int, adc1: in
 
     # sensor supervision (ref.int_model.ck_supervise on the codes and the Q9.6 set point)
     fault = _supervise(ist, k, code_p, code_a, code_w, int(_rhu(v_set * 64.0)))
-    air_blind = (fault & (k[M.K_FAULT_RANGE_AIR] | k[M.K_FAULT_STUCK_AIR])) != 0
+    air_blind = (fault & k[M.K_FAULT_AIR]) != 0
 
     # 5. output
     dac_bits = ist[I_DAC_BITS]
@@ -637,7 +637,7 @@ def int_tick(ist: np.ndarray, f: np.ndarray, tables: np.ndarray, adc0: int, adc1
     f[fc.R_V_SET_mL] = st[M.S_V_SET] / 64.0
     f[fc.R_E_mL] = st[M.S_E] / 64.0
     f[fc.R_U_mV] = code * mv
-    air_blind = (st[M.S_FAULT] & (k[M.K_FAULT_RANGE_AIR] | k[M.K_FAULT_STUCK_AIR])) != 0
+    air_blind = (st[M.S_FAULT] & k[M.K_FAULT_AIR]) != 0
     if st[M.S_ENABLED] == 0:
         f[fc.R_MODE] = fc.MODE_DISABLED
     elif st[M.S_P_AIR] >= k[M.K_P_AIR_LIMIT] or air_blind:

@@ -74,7 +74,7 @@ _LAYOUT_NAMES = ("K_OFF_SP0", "K_OFF_SP1", "K_OFF_RXBUF", "K_OFF_TXBUF", "K_STAT
 _SUPERVISION_NAMES = ("CK_P_CODE_MIN", "CK_P_CODE_MAX", "CK_DEFL_CODE_MIN", "CK_DEFL_CODE_MAX", "CK_STUCK_TICKS",
                       "CK_STUCK_DV_Q9_6")
 _SUPERVISION_IDS = ("CK_FLAG_SENSOR_FAULT", "CK_FAULT_RANGE_FLUID", "CK_FAULT_RANGE_AIR", "CK_FAULT_RANGE_DEFL",
-                    "CK_FAULT_STUCK_FLUID", "CK_FAULT_STUCK_AIR", "CK_FAULT_STUCK_DEFL")
+                    "CK_FAULT_STUCK_FLUID", "CK_FAULT_STUCK_AIR", "CK_FAULT_STUCK_DEFL", "CK_FAULT_AIR")
 K_NAMES: tuple[str, ...] = (_DATAPATH_NAMES + _PROTOCOL_NAMES + _LAYOUT_NAMES + _SUPERVISION_NAMES
                             + _SUPERVISION_IDS)
 _K = {name: i for i, name in enumerate(K_NAMES)}
@@ -96,8 +96,8 @@ _K = {name: i for i, name in enumerate(K_NAMES)}
 (K_OFF_SP0, K_OFF_SP1, K_OFF_RXBUF, K_OFF_TXBUF, K_STATE_LEN, K_DEBUG, K_OFF_CRC) = range(76, 83)
 (K_P_CODE_MIN, K_P_CODE_MAX, K_DEFL_CODE_MIN, K_DEFL_CODE_MAX, K_STUCK_TICKS, K_STUCK_DV,
  K_FLAG_SENSOR_FAULT, K_FAULT_RANGE_FLUID, K_FAULT_RANGE_AIR, K_FAULT_RANGE_DEFL, K_FAULT_STUCK_FLUID,
- K_FAULT_STUCK_AIR, K_FAULT_STUCK_DEFL) = range(83, 96)
-K_VOL_TABLE = 96  # the volume table from here, then the 256-byte CRC table at k[K_OFF_CRC]
+ K_FAULT_STUCK_AIR, K_FAULT_STUCK_DEFL, K_FAULT_AIR) = range(83, 97)
+K_VOL_TABLE = 97  # the volume table from here, then the 256-byte CRC table at k[K_OFF_CRC]
 assert len(K_NAMES) == K_VOL_TABLE and all(_K[n] == i for i, n in enumerate(K_NAMES))
 assert _K["CK_CURVE_TABLE"] == K_CURVE_TABLE and _K["K_DEBUG"] == K_DEBUG
 
@@ -337,7 +337,7 @@ def ck_tick(st, k, dbg, adc_fluid, adc_air, adc_defl):
     # 5. output.
     if st[S_ENABLED] == 0:
         st[S_DAC] = _u16(k[K_CENTRE_CODE])  # closed centre, integrator held
-    elif st[S_P_AIR] >= k[K_P_AIR_LIMIT] or (fault & (k[K_FAULT_RANGE_AIR] | k[K_FAULT_STUCK_AIR])) != 0:
+    elif st[S_P_AIR] >= k[K_P_AIR_LIMIT] or (fault & k[K_FAULT_AIR]) != 0:
         st[S_DAC] = _u16(k[K_VENT_CODE])  # vent, integrator held: over-pressure or the watch is blind
     elif fault != 0:
         st[S_DAC] = _u16(k[K_CENTRE_CODE])  # volume or set point unknown: closed centre, integrator held

@@ -266,7 +266,12 @@ def _flag(name: str) -> int:
     return _ids()[f"CK_FLAG_{name}"]
 
 
-_CHANNEL_FAULT_BITS = {0: 0x01 | 0x08, 1: 0x02 | 0x10, 2: 0x04 | 0x20}  # CK_FAULT_RANGE_x | CK_FAULT_STUCK_x
+def _channel_fault_bits(channel: int) -> int:
+    """The CK_FAULT_* bits (range and frozen) of one ADC channel."""
+    from golden import protocol as P
+
+    return ((P.FAULT_RANGE_FLUID | P.FAULT_STUCK_FLUID), (P.FAULT_RANGE_AIR | P.FAULT_STUCK_AIR),
+            (P.FAULT_RANGE_DEFL | P.FAULT_STUCK_DEFL))[channel]
 
 
 def _fault_names(bits: int) -> str:
@@ -392,7 +397,7 @@ def evaluate(fault: Fault, tr: Trace, base: Trace) -> list[Outcome]:
         lat_s = float(hit[0] * TICK_s) if len(hit) else None
         held = float(sf[k_on:k_off][hit[0]:].mean()) if len(hit) else 0.0
         # the faulted channel's own bits must clear (another channel may be faulted by the plant)
-        bits = _CHANNEL_FAULT_BITS[fault.channel] if fault.channel >= 0 else 0xFF
+        bits = _channel_fault_bits(fault.channel) if fault.channel >= 0 else 0xFF
         after = np.flatnonzero((tr.fault[k_off:] & bits) != 0)
         cleared = len(after) == 0 or after[-1] + k_off < n - 1
         cleared_s = 0.0 if len(after) == 0 else (after[-1] + 1) * TICK_s

@@ -53,7 +53,7 @@ static inline void fuzz_check_tick(const ck_state_t *s)
     FUZZ_CHECK(((s->flags & CK_FLAG_OVERPRESSURE) != 0) == (s->p_air_q9_6 >= CK_P_AIR_LIMIT_Q9_6));
     FUZZ_CHECK(((s->flags & CK_FLAG_SENSOR_FAULT) != 0) == (s->fault != 0u));                      /* I10 */
     FUZZ_CHECK((s->fault & ~(uint8_t)0x3Fu) == 0u);
-    if (s->enabled && (s->fault & (uint8_t)(CK_FAULT_RANGE_AIR | CK_FAULT_STUCK_AIR))) {
+    if (s->enabled && (s->fault & (uint8_t)CK_FAULT_AIR)) {
         FUZZ_CHECK(s->dac == (uint16_t)CK_VENT_CODE);
     } else if (s->enabled && s->fault != 0u && s->p_air_q9_6 < CK_P_AIR_LIMIT_Q9_6) {
         FUZZ_CHECK(s->dac == (uint16_t)CK_CENTRE_CODE);

@@ -190,6 +190,7 @@ extern const uint8_t CK_FLASH ck_crc8_table[256];
 #define CK_FAULT_STUCK_FLUID (8) /* sensor fault bit */
 #define CK_FAULT_STUCK_AIR (16) /* sensor fault bit */
 #define CK_FAULT_STUCK_DEFL (32) /* sensor fault bit */
+#define CK_FAULT_AIR (18) /* sensor fault bits that blind the over-pressure watch (vent) */
 #define CK_CURVE_LINEAR (0) /* curve_kind: filled from slope/intercept */
 #define CK_CURVE_TABLE (1) /* curve_kind: loaded table */
 

@@ -178,7 +178,7 @@ uint16_t ck_tick(ck_state_t *s, uint16_t adc_fluid, uint16_t adc_air, uint16_t a
     /* 5. output. */
     if (!s->enabled) {
         s->dac = (uint16_t)CK_CENTRE_CODE; /* closed centre, integrator held */
-    } else if (s->p_air_q9_6 >= CK_P_AIR_LIMIT_Q9_6 || (fault & (uint8_t)(CK_FAULT_RANGE_AIR | CK_FAULT_STUCK_AIR))) {
+    } else if (s->p_air_q9_6 >= CK_P_AIR_LIMIT_Q9_6 || (fault & (uint8_t)CK_FAULT_AIR)) {
         /* vent, integrator held: over-pressure, or the over-pressure watch is blind */
         s->dac = (uint16_t)CK_VENT_CODE;
     } else if (fault != 0u) {
