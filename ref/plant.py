@@ -313,6 +313,30 @@ def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.nda
         dx[X_LAG_DEFL_mm] = (w - x[X_LAG_DEFL_mm]) / aug[A_LAG_TAU_DEFL_s]
 
 
+@njit(cache=True, inline='always')
+def rhs_nominal(x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray,
+                dx: np.ndarray) -> None:
+    """``rhs`` of w and P_a alone when no family of the right-hand side's own branches is on
+    (``rhs_is_plain``): the same expressions as ``rhs``'s nominal path, so the same bits, without
+    its family branches (they cost the closed loop about 5 %)."""
+    w = x[X_W_mm]
+    pa = x[X_PA_Pa]
+    p_f = pa - prm[P_P_ATM_Pa] + elastic_pressure_Pa(w, prm, aug)
+    q_out = orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug)
+    dvm_dt = q_in_m3s - q_out
+    dx[X_W_mm] = dvm_dt / dvm_dw_m3_per_mm(w, prm)
+    va = gas_volume_m3(w, prm, aug)
+    dx[X_PA_Pa] = gas_dp_dt(pa, va, air_mass_flow_kg_s(pa, spool_mV, prm, aug), -dvm_dt, prm, aug)
+
+
+@njit(cache=True)
+def rhs_is_plain(aug: np.ndarray) -> bool:
+    """Whether ``rhs_nominal`` computes what ``rhs`` would: no family with states, no
+    membrane_viscoelasticity, no trapped_air."""
+    return (not aug_needs_states(aug) and aug[A_VISCO_Pa_s_per_m3] == 0.0
+            and aug[A_TRAPPED_AIR_m3] == 0.0)
+
+
 # ---- measurement layer (sensor-side effects; noise comes from the runner) -----------
 # sensor_lag: a lagged channel reads its filter state (primed by prime_aug_states), gain/offset after it.
 @njit(cache=True, inline='always')
@@ -377,13 +401,38 @@ def spool_at(u_mV: float, us0_mV: float, dt_s: float, tau_s: float) -> float:
     return u_mV + (us0_mV - u_mV) * math.exp(-dt_s / tau_s)
 
 
+@njit(cache=True, inline='always')
+def _rk4_plain(t_s: float, h_s: float, x: np.ndarray, k1: np.ndarray, us_mid: float, us1: float, q_mid: float,
+               q1: float, prm: np.ndarray, aug: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
+    """``rk4_step`` of w and P_a through ``rhs_nominal``: the loops have a constant length, so they
+    unroll (a variable length cost the closed loop about 10 %)."""
+    k2, k3, k4, xt = work[1], work[2], work[3], work[4]
+    hh = 0.5 * h_s
+    for i in range(X_AUG0):
+        xt[i] = x[i] + hh * k1[i]
+    rhs_nominal(xt, us_mid, q_mid, prm, aug, k2)
+    for i in range(X_AUG0):
+        xt[i] = x[i] + hh * k2[i]
+    rhs_nominal(xt, us_mid, q_mid, prm, aug, k3)
+    for i in range(X_AUG0):
+        xt[i] = x[i] + h_s * k3[i]
+    rhs_nominal(xt, us1, q1, prm, aug, k4)
+    for i in range(X_AUG0):
+        out[i] = x[i] + h_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
 @njit(cache=True)
 def rk4_step(t_s: float, h_s: float, x: np.ndarray, k1: np.ndarray, us_mid: float, us1: float, q_mid: float,
-             q1: float, prm: np.ndarray, aug: np.ndarray, work: np.ndarray, out: np.ndarray) -> None:
+             q1: float, prm: np.ndarray, aug: np.ndarray, work: np.ndarray, out: np.ndarray, plain: bool) -> None:
     """One RK4 step of length ``h_s`` from ``x`` (whose derivative ``k1`` is given) into ``out``.
 
-    Spool position and pump flow are given at the mid and end stage times.
+    Spool position and pump flow are given at the mid and end stage times. Only the integrated
+    states are written (w and P_a when ``plain``, ``rhs_is_plain``, else all ``N_INTEGRATED``);
+    the rest of ``out`` is left as it was, since nothing downstream of a step reads them from it.
     """
+    if plain:
+        _rk4_plain(t_s, h_s, x, k1, us_mid, us1, q_mid, q1, prm, aug, work, out)
+        return
     k2, k3, k4, xt = work[1], work[2], work[3], work[4]
     hh = 0.5 * h_s
     for i in range(N_INTEGRATED):
@@ -397,24 +446,6 @@ def rk4_step(t_s: float, h_s: float, x: np.ndarray, k1: np.ndarray, us_mid: floa
     rhs(t_s + h_s, xt, us1, q1, prm, aug, k4)
     for i in range(N_INTEGRATED):
         out[i] = x[i] + h_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    for i in range(N_INTEGRATED, NX):
-        out[i] = x[i]
-
-
-@njit(cache=True)
-def hermite(x0: np.ndarray, f0: np.ndarray, x1: np.ndarray, f1: np.ndarray, h: float, th: float,
-            out: np.ndarray) -> None:
-    """Cubic Hermite interpolation of the integrated states at fraction ``th`` of a step ``h``."""
-    t2 = th * th
-    t3 = t2 * th
-    h00 = 2.0 * t3 - 3.0 * t2 + 1.0
-    h10 = t3 - 2.0 * t2 + th
-    h01 = -2.0 * t3 + 3.0 * t2
-    h11 = t3 - t2
-    for i in range(N_INTEGRATED):
-        out[i] = h00 * x0[i] + h10 * h * f0[i] + h01 * x1[i] + h11 * h * f1[i]
-    for i in range(N_INTEGRATED, NX):
-        out[i] = x0[i]
 
 
 @njit(cache=True)
@@ -554,12 +585,16 @@ def _advance(t0_s: float, tick_s: float, h_max: float, x: np.ndarray, u_mV: floa
     nb = _pump_breaks(t0_s, t_end, prm, brk, nb)
     brk[nb] = t_end
     nb += 1
+    plain = rhs_is_plain(aug)
     k1 = work[W_K1]
     fnew = work[W_FNEW]
     xs = work[W_XNEW]
     side = work[W_SIDE]
     if work[W_FLAGS, 0] == 0.0:
-        rhs(t0_s, x, us0, pump_flow_m3s(t0_s, prm), prm, aug, k1)
+        if plain:
+            rhs_nominal(x, us0, pump_flow_m3s(t0_s, prm), prm, aug, k1)
+        else:
+            rhs(t0_s, x, us0, pump_flow_m3s(t0_s, prm), prm, aug, k1)
     ta = t0_s
     for ib in range(nb):
         tb = brk[ib]
@@ -594,8 +629,11 @@ def _advance(t0_s: float, tick_s: float, h_max: float, x: np.ndarray, u_mV: floa
             else:
                 qm = 0.0
                 qb = 0.0
-            rk4_step(ts, tn - ts, x, k1, usm, usb, qm, qb, prm, aug, work, xs)
-            rhs(tn, xs, usb, qb, prm, aug, fnew)
+            rk4_step(ts, tn - ts, x, k1, usm, usb, qm, qb, prm, aug, work, xs, plain)
+            if plain:
+                rhs_nominal(xs, usb, qb, prm, aug, fnew)
+            else:
+                rhs(tn, xs, usb, qb, prm, aug, fnew)
             while log_pos[0] < log_t.shape[0] and log_t[log_pos[0]] < tn:
                 tl = log_t[log_pos[0]]
                 dt = tl - ts
@@ -611,13 +649,19 @@ def _advance(t0_s: float, tick_s: float, h_max: float, x: np.ndarray, u_mV: floa
                     else:
                         qml = 0.0
                         ql = 0.0
-                    rk4_step(ts, dt, x, k1, u_mV + du * e_ml, u_mV + du * e_l, qml, ql, prm, aug, work, side)
+                    rk4_step(ts, dt, x, k1, u_mV + du * e_ml, u_mV + du * e_l, qml, ql, prm, aug, work, side,
+                             plain)
                 side[X_SPOOL_mV] = u_mV + du * e_l
                 log_sample(tl, side, u_log_mV, prm, aug, log_out[log_pos[0]])
                 log_pos[0] += 1
-            for i in range(N_INTEGRATED):
-                x[i] = xs[i]
-                k1[i] = fnew[i]
+            if plain:
+                for i in range(X_AUG0):
+                    x[i] = xs[i]
+                    k1[i] = fnew[i]
+            else:
+                for i in range(N_INTEGRATED):
+                    x[i] = xs[i]
+                    k1[i] = fnew[i]
             e_a = e_b
         ta = tb
     x[X_SPOOL_mV] = spool_at(u_mV, us0, tick_s, tau)
