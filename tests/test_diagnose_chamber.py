@@ -67,3 +67,17 @@ def test_chamber_families_apply_only_to_the_chamber_and_lumped_ones_not_to_it():
 def test_bench_recording_refuses_the_windkessel_nominal(tmp_path):
     path = write_synth(synthesize("none", 1, 6.0), tmp_path / "rec")
     assert main(["diagnose", str(path), "--out", str(tmp_path / "d"), "--nominal", "windkessel2"]) == 2
+
+
+def test_replay_floor_scores_the_calibration_against_the_truth_it_never_saw():
+    from verify.diagnose.replay_floor import null_floor, truth_theta
+
+    row = null_floor(5001, 20.0)
+    truth = truth_theta(synthesize("none", 5001, 20.0).truth)
+    assert set(row["fit_over_truth"]) == set(truth)
+    for k in ("fitted", "truth", "fitted_clean_inputs", "truth_clean_inputs"):
+        assert np.isfinite(row[k]) and row[k] > 0.0, k
+    # the calibration identifies the dead band and the orifice to within 1 % on 20 s, clean inputs or not
+    for tag in ("", "_clean_inputs"):
+        for k in ("deadband_lo_mV", "deadband_hi_mV", "orifice_area_in2"):
+            assert abs(row[f"fit_over_truth{tag}"][k] - 1.0) < 0.01, (tag, k)

@@ -77,3 +77,16 @@ def test_cli_writes_other_formats(tmp_path, fmt):
     rec = read_recording(tmp_path / f"recording.{fmt}")
     assert rec.sidecar["format"] == "compliance-recording/1"
     assert json.loads((tmp_path / "truth.json").read_text())["effect"] == "none"
+
+
+def test_without_logger_input_noise_only_the_inputs_change():
+    noisy = synthesize("none", 7, DUR)
+    clean = synthesize("none", 7, DUR, logger_input_noise=False)
+    assert clean.truth["logger_input_noise"] is False and noisy.truth["logger_input_noise"] is True
+    for ch in ("p_fluid_mmHg", "p_air_mmHg", "w_mm"):  # the plant, its sensor noise and the DAQ are the same
+        np.testing.assert_array_equal(clean.recording[ch].to_numpy(), noisy.recording[ch].to_numpy())
+    # the logger-only noise never feeds back into the loop, so the two differ by exactly that noise
+    du = noisy.recording["u_valve_mV"].to_numpy() - clean.recording["u_valve_mV"].to_numpy()
+    assert 1.8 < np.std(du) < 2.2 and abs(np.mean(du)) < 0.2  # the read-back's 2 mV rms
+    dq = noisy.recording["q_in_Lmin"].to_numpy() - clean.recording["q_in_Lmin"].to_numpy()
+    assert 0.15 < np.std(dq) < 0.25  # the flowmeter's 0.2 L/min rms, only in the noisy one

@@ -200,11 +200,14 @@ def _ratio(imp: dict, noise: dict) -> float:
 
 
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
-               size_rel_noise: float | None = None) -> Synth:
+               size_rel_noise: float | None = None, logger_input_noise: bool = True) -> Synth:
     """One synthetic recording with ``effect`` (a FAMILIES name or 'none') planted, and its truth.
 
     ``size_rel_noise`` overrides the seeded concealed size (imprint rms / noise rms), e.g. for a
-    detection curve or a clearly visible effect in a test.
+    detection curve or a clearly visible effect in a test. ``logger_input_noise=False`` leaves out
+    the logger-only noise on the diagnosis's inputs (flowmeter, valve read-back) and changes
+    nothing else (the same seed gives the same plant, sensor noise and effect): an experiment on
+    how much of the diagnosis's error floor those inputs cause (verify.diagnose.replay_floor).
     """
     check_effect(effect)
     if not (5.0 <= duration_s <= 3600.0):
@@ -212,6 +215,9 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
     rng = np.random.default_rng([seed, 6])
     op = _operating(rng, duration_s, bench)
     true_bench, perturbed = _true_bench(rng, op, bench)
+    if not logger_input_noise:
+        true_bench = replace(true_bench, noise=replace(true_bench.noise, flow_rms_Lmin=0.0,
+                                                       valve_readback_rms_mV=0.0))
     target = float(rng.uniform(*CONCEAL_RANGE))
     if size_rel_noise is not None:
         target = float(size_rel_noise)
@@ -220,7 +226,8 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
     noise = _noise_rms(bench)
     aug = np.zeros(N_AUG)
     truth = {"effect": effect, "seed": seed, "parameters": {}, "n_sub": SYNTH_N_SUB, "duration_s": duration_s,
-             "operating": op, "perturbed": perturbed, "noise_rms": noise}
+             "operating": op, "perturbed": perturbed, "noise_rms": noise,
+             "logger_input_noise": bool(logger_input_noise)}
     if effect != "none":
         fam = FAMILIES[effect]
         slot = CHANNEL_SLOTS[effect][gain_channel] if effect in CHANNEL_SLOTS else fam.slot
