@@ -261,6 +261,16 @@ def elastic_stiffness_Pa_per_mm(w_mm: float, prm: np.ndarray, aug: np.ndarray) -
 
 
 @njit(cache=True, inline='always')
+def volume_and_gas_balance(w_mm: float, pa_Pa: float, dvm_dt_m3s: float, spool_mV: float, prm: np.ndarray,
+                           aug: np.ndarray, dx: np.ndarray) -> None:
+    """``dx[X_W_mm]`` and ``dx[X_PA_Pa]`` from the membrane's volume rate (no trapped air): the
+    volume balance and the air chamber's gas law, shared by ``rhs`` and ``rhs_nominal``."""
+    dx[X_W_mm] = dvm_dt_m3s / dvm_dw_m3_per_mm(w_mm, prm)
+    va = gas_volume_m3(w_mm, prm, aug)
+    dx[X_PA_Pa] = gas_dp_dt(pa_Pa, va, air_mass_flow_kg_s(pa_Pa, spool_mV, prm, aug), -dvm_dt_m3s, prm, aug)
+
+
+@njit(cache=True, inline='always')
 def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray,
         dx: np.ndarray) -> None:
     """Time derivatives of the integrated states (``dx[X_W_mm]``, ``dx[X_PA_Pa]``, spare states).
@@ -277,10 +287,7 @@ def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.nda
     else:
         q_out = orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug)
     if aug[A_TRAPPED_AIR_m3] == 0.0:
-        dvm_dt = q_in_m3s - q_out
-        dx[X_W_mm] = dvm_dt / dvm_dw_m3_per_mm(w, prm)
-        va = gas_volume_m3(w, prm, aug)
-        dx[X_PA_Pa] = gas_dp_dt(pa, va, air_mass_flow_kg_s(pa, spool_mV, prm, aug), -dvm_dt, prm, aug)
+        volume_and_gas_balance(w, pa, q_in_m3s - q_out, spool_mV, prm, aug, dx)
     else:
         # trapped_air: an isothermal bubble V_b = V_b0 P_atm / (P_atm + P_f) in the hydraulic side, so
         # Vm'(w) dw/dt - dV_b/dP_f dP_f/dt = Q_in - Q_out with dP_f/dt = dP_a/dt + p_el'(w) dw/dt and
@@ -322,11 +329,8 @@ def rhs_nominal(x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.ndarray
     w = x[X_W_mm]
     pa = x[X_PA_Pa]
     p_f = pa - prm[P_P_ATM_Pa] + elastic_pressure_Pa(w, prm, aug)
-    q_out = orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug)
-    dvm_dt = q_in_m3s - q_out
-    dx[X_W_mm] = dvm_dt / dvm_dw_m3_per_mm(w, prm)
-    va = gas_volume_m3(w, prm, aug)
-    dx[X_PA_Pa] = gas_dp_dt(pa, va, air_mass_flow_kg_s(pa, spool_mV, prm, aug), -dvm_dt, prm, aug)
+    volume_and_gas_balance(w, pa, q_in_m3s - orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug), spool_mV, prm,
+                           aug, dx)
 
 
 @njit(cache=True)

@@ -221,7 +221,9 @@ class Chamber(NominalModel):
         df = recording.data
         src = str(getattr(recording, "path", "<memory>"))
         t = df["t_s"].to_numpy(float)
-        fs = float(recording.sidecar.get("sample_rate_hz", 1.0 / np.median(np.diff(t))))
+        # the sidecar's rate, else the median sample spacing (only computed then: a one-row file has none)
+        fs = float(recording.sidecar["sample_rate_hz"]) if "sample_rate_hz" in recording.sidecar \
+            else 1.0 / float(np.median(np.diff(t))) if t.size > 1 else 1.0
         # CHOICE: the model runs at half the logger rate (256 Hz): outputs are centred [1/4, 1/2, 1/4]
         # averages at every other sample (timing kept, noise x0.61). The valve flow is NOT computed from
         # an averaged command: the command jitters across the dead band every tick, so the flow is the
