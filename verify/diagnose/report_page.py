@@ -35,7 +35,8 @@ def evidence_figure(diag: Diagnosis, channel: str | None = None):
                           ("r_after", "tab:blue", "with " + (" + ".join(e for e in diag.effects if e != "unexplained")
                                                              or "nothing"))):
         r = a[key]
-        rms = [np.sqrt(np.nanmean(r[b[k]:b[k + 1]] ** 2)) for k in range(len(b) - 1)]
+        # a beat the nominal does not replay (around a set-point change) is all NaN: a gap in the line
+        rms = [_rms_finite(r[b[k]:b[k + 1]]) for k in range(len(b) - 1)]
         ax[0].plot(tb, rms, "o-", ms=2.5, lw=0.8, color=col, label=lab)
     if held.any():
         ax[0].axvspan(t[held][0], t[held][-1], color="0.9", zorder=0, label="held out")
@@ -196,3 +197,9 @@ def page(diag: Diagnosis) -> str:
     return (f"<!doctype html><html><head><meta charset='utf-8'><title>diagnosis: "
             f"{html.escape(diag.source)}</title><style>{_CSS}</style></head><body>"
             f"<h1>Diagnosis</h1>{fragment(diag, fig_html)}</body></html>")
+
+
+def _rms_finite(x: np.ndarray) -> float:
+    """rms of the finite samples, NaN when there are none."""
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x * x))) if x.size else float("nan")
