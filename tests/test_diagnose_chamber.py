@@ -81,3 +81,25 @@ def test_replay_floor_scores_the_calibration_against_the_truth_it_never_saw():
     for tag in ("", "_clean_inputs"):
         for k in ("deadband_lo_mV", "deadband_hi_mV", "orifice_area_in2"):
             assert abs(row[f"fit_over_truth{tag}"][k] - 1.0) < 0.01, (tag, k)
+
+
+def test_a_calibration_error_is_not_unexplained_structure_once_profiled():
+    """At the synthesis's true parameters but valve C 2 % off, the held-out beats show structure far
+    above the noise (the held-out set point resolves C); profiled over the calibration's parameters
+    it is back at the noise floor, as at the truth itself."""
+    from verify.diagnose.replay_floor import truth_theta
+
+    syn = synthesize("none", 5001, 30.0)
+    nom, data = _prepared(syn)
+    eng = Engine(nom, data, families=[])
+    fitted = eng.fit([])
+    truth = truth_theta(syn.truth)
+    at_truth = eng.evaluate(truth, [], like=fitted)
+    off = eng.evaluate(dict(truth, valve_C_m3_per_s_Pa=0.98 * truth["valve_C_m3_per_s_Pa"]), [], like=fitted)
+    worst = ("p_fluid_mmHg", "p_air_mmHg")
+    assert max(off.metrics["chi2_heldout"][c] for c in worst) > 3.0 * max(at_truth.metrics["chi2_heldout"][c]
+                                                                          for c in worst)
+    prof_off, prof_truth = eng.profiled_chi2(off), eng.profiled_chi2(at_truth)
+    for c in worst:
+        assert prof_off[c] < 2.0 and prof_truth[c] < 2.0, (c, prof_off, prof_truth)
+        assert prof_off[c] < 0.5 * off.metrics["chi2_heldout"][c]

@@ -175,3 +175,24 @@ def test_a_bad_thread_count_names_the_variable(monkeypatch):
     monkeypatch.setenv("COMPLIANCE_DIAG_THREADS", "two")
     with pytest.raises(KitError, match="COMPLIANCE_DIAG_THREADS.*two"):
         E.fit_threads()
+
+
+def test_profiled_comparison_discounts_a_calibration_error_but_keeps_a_planted_effect():
+    """Profiling over the base fit's parameters: a held-out gain that only moving the nominal's own
+    parameters buys is not counted; a planted family's held-out gain is."""
+    rec, _ = make_recording("series_resistance", 41, duration_s=40.0, size_over_noise=3.0)
+    eng = Engine(NOM, NOM.prepare(rec))
+    fitted = eng.fit([])
+    # a base with R 0.5 % off the fit: refitting R (the 'candidate' = the fit) recovers held-out structure
+    off = dict(fitted.theta, R_mmHg_s_per_mL=1.005 * fitted.theta["R_mmHg_s_per_mL"])
+    base = eng.evaluate(off, [], like=fitted)
+    basis = eng.profile_basis(base)
+    assert basis.shape[1] == len(fitted.names)
+    cmp = eng.compare(base, fitted, basis)
+    assert cmp["heldout_improvement_unprofiled"] > 0.05
+    assert abs(cmp["heldout_improvement"]) < 0.1 * cmp["heldout_improvement_unprofiled"]
+    # the planted series resistance, fitted on the training beats, still removes most of the structure
+    zc = next(a for a in eng.candidates if a.key == "series_resistance")
+    cand = eng.fit([zc], start=fitted.theta)
+    prof = eng.compare(fitted, cand, eng.profile_basis(fitted))
+    assert prof["heldout_improvement"] > 0.5, prof

@@ -106,6 +106,10 @@ class NominalModel(ABC):
     n_states: ClassVar[int] = 1  # states whose value at each window start the engine may refine
     # calibrated naming threshold (see engine.load_threshold); None: not calibrated
     threshold_file: ClassVar[str | None] = None
+    # judge a candidate on the held-out structure no small change of the current fit's parameters
+    # could explain (engine.Engine.compare); for a nominal whose calibration error, not its noise,
+    # sets what a family buys on recordings without an effect
+    profile_heldout: ClassVar[bool] = False
 
     @abstractmethod
     def prepare(self, recording: Any) -> Prepared:

@@ -29,6 +29,11 @@ CHI2_MARGIN = 2.0
 SEED0 = 5000
 
 
+def would_pass_other_tests(row: dict) -> bool:
+    """A ranking row's candidate passes the naming tests other than the threshold (engine.compare)."""
+    return bool(row["delta_bic"] < 0.0 and row["heldout_improvement_raw_pct"] > 0.0)
+
+
 def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]:
     nominal = Chamber()
     rows = []
@@ -38,9 +43,20 @@ def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]
         eng = Engine(nominal, nominal.prepare(rec), threshold={"heldout_improvement": np.inf,
                                                                "unexplained_chi2": np.inf})
         d = eng.run()
-        best = max(d.ranking[: len(eng.candidates)], key=lambda r: r["heldout_improvement_pct"])
+        ranked = d.ranking[: len(eng.candidates)]
+        best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
+        # CHOICE: the threshold is set on the candidates the other two tests would let through (a lower BIC
+        # and a lower raw held-out error, engine.compare): it is the last test between them and a name, so
+        # it must stop what they let through on records without an effect, not what they already stop.
+        gated = [r for r in ranked if would_pass_other_tests(r)]
+        best_gated = max(gated, key=lambda r: r["heldout_improvement_pct"]) if gated else None
         rows.append({"seed": s, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100,
-                     "chi2_nominal": float(max(d.fit["heldout_chi2_per_bin_before"].values()))})
+                     "best_gated_family": best_gated["key"] if best_gated else None,
+                     "best_gated_improvement": best_gated["heldout_improvement_pct"] / 100 if best_gated else 0.0,
+                     "chi2_nominal": float(max(d.fit["heldout_chi2_per_bin_before"].values())),
+                     # the unexplained test's own statistic: the final model's profiled chi2
+                     "chi2_final_profiled": float(np.nanmax(list(d.fit["heldout_chi2_per_bin_after_profiled"]
+                                                                 .values())))})
         print(rows[-1], flush=True)
     return rows
 
@@ -53,14 +69,20 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.time()
     rows = null_statistics(args.n, args.duration)
     imps = np.array([r["best_improvement"] for r in rows])
-    chi2 = np.array([r["chi2_nominal"] for r in rows])
-    thr = max(FLOOR, MARGIN * float(imps.max()))
+    gated = np.array([r["best_gated_improvement"] for r in rows])
+    n_gated = sum(r["best_gated_family"] is not None for r in rows)
+    chi2 = np.array([r["chi2_final_profiled"] for r in rows])
+    thr = max(FLOOR, MARGIN * float(gated.max()))
     how = (f"{args.n} synthetic bench recordings of {args.duration:g} s without any effect (verify.synth seeds "
            f"{SEED0}-{SEED0 + args.n - 1}: random set points, pump and orifice, (estimate) parameters perturbed, "
-           f"sensor noise and DAQ, RK4 x4 per tick); every chamber family fitted on the training beats. Largest "
-           f"held-out improvement bought without an effect: {100 * imps.max():.2f} % (median "
-           f"{100 * np.median(imps):.2f} %); threshold = max({FLOOR:.0%}, {MARGIN} x largest) = {100 * thr:.2f} %. "
-           f"Unexplained: nominal held-out chi2 per phase bin reached {chi2.max():.2f}; threshold {CHI2_MARGIN} x.")
+           f"sensor noise and DAQ, RK4 x4 per tick); every chamber family fitted on the training beats, held-out "
+           f"improvements profiled over the calibration's parameters. Largest held-out improvement bought without "
+           f"an effect by a family that also lowered the BIC and the raw held-out error: "
+           f"{100 * gated.max():.2f} % ({n_gated} of {args.n} records had such a family); by any family: "
+           f"{100 * imps.max():.2f} % (median {100 * np.median(imps):.2f} %); threshold = max({FLOOR:.0%}, {MARGIN} "
+           f"x the first) = {100 * thr:.2f} %. Unexplained: the final model's held-out chi2 per phase bin, "
+           f"profiled, reached {chi2.max():.2f} (unprofiled nominal: {max(r['chi2_nominal'] for r in rows):.2f}); "
+           f"threshold {CHI2_MARGIN} x.")
     out = {"nominal": "chamber", "heldout_improvement": thr, "unexplained_chi2": CHI2_MARGIN * float(chi2.max()),
            "how": how, "null_runs": rows, "seconds": round(time.time() - t0, 1)}
     write_json(THRESHOLD_DIR / "chamber.json", out)

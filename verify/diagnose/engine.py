@@ -171,6 +171,18 @@ class Engine:
         f.metrics = self.metrics(f)
         return f
 
+    def evaluate(self, theta: dict, augs: Sequence[Augmentation], like: Fit | None = None) -> Fit:
+        """A Fit at fixed parameters (nothing fitted), with the parameter list of ``like`` if given:
+        a truth or a hand-set hypothesis scored exactly as a fit is."""
+        augs = list(augs)
+        pred = self.predict(theta, augs, self.win_all)
+        resid = {ch: pred[ch] - self.data.outputs[ch] for ch in self.nominal.outputs}
+        f = Fit(augs=augs, names=list(like.names) if like else [], params=list(like.params) if like else [],
+                theta=dict(theta), sigma={}, pred=pred, resid=resid, cost=like.cost if like else 1.0,
+                n_res=like.n_res if like else 1, nfev=0)
+        f.metrics = self.metrics(f)
+        return f
+
     def _corr_time(self, f) -> float:
         """Samples per independent sample of the training residual (the worst output channel)."""
         resid = f.resid if isinstance(f, Fit) else f
@@ -240,6 +252,7 @@ class Engine:
         if not self.norm:  # the first fit (the nominal) fixes each channel's weight
             self.norm = {ch: max(out["heldout_rms"][ch], 1e-12) for ch in f.resid}
         out["J_struct"] = float(sum((out["heldout_struct_rms"][ch] / self.norm[ch]) ** 2 for ch in f.resid))
+        out["heldout_binned"] = self._binned(f.resid)
         out["J_floor"] = float(sum(out["heldout_floor_ms"][ch] / self.norm[ch] ** 2 for ch in f.resid))
         out["J_raw"] = float(sum((out["heldout_rms"][ch] / self.norm[ch]) ** 2 for ch in f.resid))
         mse_train = 2.0 * f.cost / max(f.n_res, 1)
@@ -248,18 +261,67 @@ class Engine:
         out["bic"] = float(n_eff * np.log(mse_train) + len(f.names) * np.log(n_eff))
         return out
 
+    def _binned(self, resid: dict) -> np.ndarray:
+        """The held-out beat-averaged residual of every output channel, one vector weighted so that its
+        squared norm is J_struct (NaN where a phase bin holds no sample)."""
+        parts = []
+        for ch in self.nominal.outputs:
+            m, _, _ = signals.phase_binned(resid[ch], self.beat, self.phase, self.beats_held, NBINS)
+            parts.append(m / self.norm[ch] / np.sqrt(NBINS))
+        return np.concatenate(parts)
+
+    def profile_basis(self, f: Fit) -> np.ndarray:
+        """How the held-out beat-averaged residual moves with each of the fit's parameters: one column
+        per parameter (finite differences of the replay at the fit, each column of unit norm).
+
+        Nothing is fitted on the held-out beats: the columns come from the model alone, and
+        ``compare`` only discounts the part of a residual they span.
+        """
+        v0 = f.metrics["heldout_binned"]
+        cols = []
+        for name, p in zip(f.names, f.params):
+            theta = dict(f.theta)
+            step = max(1e-3 * abs(theta[name]), 1e-3 * p.scale)
+            theta[name] = theta[name] + step if theta[name] + step <= p.upper else theta[name] - step
+            pred = self.predict(theta, f.augs, self.win_all)
+            col = self._binned({ch: pred[ch] - self.data.outputs[ch] for ch in self.nominal.outputs}) - v0
+            norm = np.sqrt(np.nansum(col ** 2))
+            if norm > 0:
+                cols.append(col / norm)
+        return np.array(cols).T if cols else np.zeros((v0.size, 0))
+
+    def _profiled(self, v: np.ndarray, basis: np.ndarray, ok: np.ndarray) -> float:
+        """Squared norm of v's part (on the bins ``ok``) that no combination of the basis columns explains."""
+        x = v[ok]
+        if basis.shape[1]:
+            a = basis[ok]
+            coef = np.linalg.lstsq(a, x, rcond=1e-8)[0]
+            x = x - a @ coef
+        return float(x @ x)
+
     # ---------------------------------------------------------------- comparison
-    def compare(self, base: Fit, cand: Fit) -> dict:
+    def compare(self, base: Fit, cand: Fit, basis: np.ndarray | None = None) -> dict:
+        """A candidate against the base on the held-out beats; ``basis`` (``profile_basis(base)``) profiles."""
         mb, mc = base.metrics, cand.metrics
         # Fraction of the base's beat-averaged residual power removed; power below the noise floor of a
         # beat average (its squared standard error) is not structure, so the floor bounds the denominator.
         denom = max(mb["J_struct"], mb["J_floor"])
         imp = (mb["J_struct"] - mc["J_struct"]) / denom if denom > 0 else 0.0
+        out = {"heldout_improvement_unprofiled": float(imp)}
+        if basis is not None:
+            # Profiled: only the held-out structure a small change of the base's own parameters could not
+            # explain counts, for base and candidate alike (a calibration error is not an effect).
+            vb, vc = mb["heldout_binned"], mc["heldout_binned"]
+            ok = np.isfinite(vb) & np.isfinite(vc) & np.all(np.isfinite(basis), axis=1)
+            jb, jc = self._profiled(vb, basis, ok), self._profiled(vc, basis, ok)
+            imp = (jb - jc) / max(jb, mb["J_floor"]) if max(jb, mb["J_floor"]) > 0 else 0.0
+            out["J_profiled"] = jc
         imp_raw = 1.0 - mc["J_raw"] / mb["J_raw"] if mb["J_raw"] > 0 else 0.0
         d_bic = mc["bic"] - mb["bic"]
         sig = bool(imp > self.threshold["heldout_improvement"] and imp_raw > 0.0 and d_bic < 0.0)
-        return {"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
-                "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig}
+        out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
+                    "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
+        return out
 
     def run(self) -> Diagnosis:
         t0 = time.perf_counter()
@@ -277,7 +339,8 @@ class Engine:
             # every candidate's fit is independent of the others: fitted concurrently (the
             # replays and the linear algebra release the GIL), collected in candidate order
             fits = self._map(lambda a: self.fit(named + [a], start=current.theta), remaining)
-            rows = [(a, cand, self.compare(current, cand)) for a, cand in zip(remaining, fits)]
+            basis = self.profile_basis(current) if self.nominal.profile_heldout else None
+            rows = [(a, cand, self.compare(current, cand, basis)) for a, cand in zip(remaining, fits)]
             rows.sort(key=lambda r: -r[2]["heldout_improvement"])
             groups = self._alias_groups(current, rows)
             step_rows = [_rank_row(a, c, cmp, current, groups) for a, c, cmp in rows]
@@ -334,6 +397,8 @@ class Engine:
             for ch in self.nominal.outputs}
         fitj["heldout_chi2_per_bin_before"] = nominal_fit.metrics["chi2_heldout"]
         fitj["heldout_chi2_per_bin_after"] = final.metrics["chi2_heldout"]
+        if final.metrics.get("chi2_heldout_profiled") is not None:
+            fitj["heldout_chi2_per_bin_after_profiled"] = final.metrics["chi2_heldout_profiled"]
         fitj["units"] = {ch: self.nominal.units.get(ch, "") for ch in self.nominal.outputs}
         fitj["beats"] = {"train": len(self.beats_train), "heldout": len(self.beats_held)}
         params = _param_table(final, self.nominal_params)
@@ -348,7 +413,8 @@ class Engine:
                      "split": {"train_beats": [0, int(self.beats_train[-1])],
                                "heldout_beats": [int(self.beats_held[0]), int(self.beats_held[-1])],
                                "heldout_starts_s": float(self.data.t_s[self.data.beat_starts[self.beats_held[0]]])}},
-            fit=fitj, ranking=ranking_full, threshold=dict(self.threshold), unexplained=unexplained,
+            fit=fitj, ranking=ranking_full, threshold=dict(self.threshold, profiled=self.nominal.profile_heldout),
+            unexplained=unexplained,
             aliases=aliases, steps=steps, timing_s=time.perf_counter() - t0, arrays=arrays)
         return diag
 
@@ -367,9 +433,9 @@ class Engine:
     def _alias_groups(self, current: Fit, rows) -> dict[str, list[str]]:
         """Candidates the held-out beats cannot tell apart are one group.
 
-        Two hypotheses are tied when their held-out beat-averaged errors differ by
-        less than ALIAS_FLOORS noise floors of the beat average (with 50 phase bins,
-        0.2 floors is a chi-square difference of 10).
+        Two hypotheses are tied when their held-out beat-averaged errors (profiled, when
+        the nominal profiles) differ by less than ALIAS_FLOORS noise floors of the beat
+        average (with 50 phase bins, 0.2 floors is a chi-square difference of 10).
         """
         groups: dict[str, list[str]] = {a.key: [a.key] for a, _, _ in rows}
         for i, (a, fa, ca) in enumerate(rows):
@@ -377,21 +443,47 @@ class Engine:
                 if ca["heldout_improvement"] <= 1e-3 or cb["heldout_improvement"] <= 1e-3:  # both must help
                     continue
                 floor = min(fa.metrics["J_floor"], fb.metrics["J_floor"])
-                if abs(fa.metrics["J_struct"] - fb.metrics["J_struct"]) < ALIAS_FLOORS * floor:
+                ja, jb = ca.get("J_profiled", fa.metrics["J_struct"]), cb.get("J_profiled", fb.metrics["J_struct"])
+                if abs(ja - jb) < ALIAS_FLOORS * floor:
                     groups[a.key].append(b.key)
                     groups[b.key].append(a.key)
         return groups
 
+    def profiled_chi2(self, f: Fit) -> dict[str, float]:
+        """Per channel, the held-out chi-square per phase bin of the part of the beat-averaged residual
+        that no small change of the fit's parameters explains (``profile_basis``), the channels
+        whitened by their standard errors together."""
+        basis = self.profile_basis(f)
+        zs, scale = [], []
+        for ch in self.nominal.outputs:
+            m, se, _ = signals.phase_binned(f.resid[ch], self.beat, self.phase, self.beats_held, NBINS)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                zs.append(m / se)
+                scale.append(self.norm[ch] * np.sqrt(NBINS) / se)  # J-space column -> z-space column
+        z, sc = np.concatenate(zs), np.concatenate(scale)
+        ok = np.isfinite(z) & np.isfinite(sc) & np.all(np.isfinite(basis), axis=1)
+        r = np.full(z.size, np.nan)
+        x = z[ok]
+        if basis.shape[1]:
+            a = basis[ok] * sc[ok, None]
+            x = x - a @ np.linalg.lstsq(a, x, rcond=1e-8)[0]
+        r[ok] = x
+        return {ch: float(np.nanmean(r[k * NBINS:(k + 1) * NBINS] ** 2)) if np.any(ok[k * NBINS:(k + 1) * NBINS])
+                else float("nan") for k, ch in enumerate(self.nominal.outputs)}
+
     def _unexplained(self, final: Fit, located: dict) -> dict | None:
         thr = self.threshold["unexplained_chi2"]
+        # profiled like the naming test: structure a recalibration would remove is not unexplained
+        prof = self.profiled_chi2(final) if self.nominal.profile_heldout else None
+        final.metrics["chi2_heldout_profiled"] = prof
         out = {}
         for ch in self.nominal.outputs:
-            chi2 = final.metrics["chi2_heldout"][ch]
+            chi2 = prof[ch] if prof is not None else final.metrics["chi2_heldout"][ch]
             if chi2 > thr:
                 m, se, _ = signals.phase_binned(final.resid[ch], self.beat, self.phase, self.beats_held, NBINS)
                 z = np.abs(m / np.where(se > 0, se, np.nan))
                 runs = [(a / NBINS, b / NBINS) for a, b in signals.contiguous_runs(np.nan_to_num(z) > 3.0)]
-                out[ch] = {"chi2_per_bin": chi2, "threshold": thr,
+                out[ch] = {"chi2_per_bin": chi2, "profiled": prof is not None, "threshold": thr,
                            "phase_intervals_z_gt_3": [[float(a), float(b)] for a, b in runs],
                            "words": located[ch]["words"]}
         return out or None
@@ -453,6 +545,7 @@ def _rank_row(a: Augmentation, f: Fit, cmp: dict, base: Fit, groups: dict) -> di
     return {"family": a.name, "variant": a.channel or "", "key": a.key, "applicable": True,
             "n_params": len(eff), "heldout_improvement_pct": 100.0 * cmp["heldout_improvement"],
             "heldout_improvement_raw_pct": 100.0 * cmp["heldout_improvement_raw"],
+            "heldout_improvement_unprofiled_pct": 100.0 * cmp["heldout_improvement_unprofiled"],
             "delta_aic": cmp["delta_aic"], "delta_bic": cmp["delta_bic"], "significant": cmp["significant"],
             "parameters": eff, "aliases": [k for k in groups.get(a.key, []) if k != a.key]}
 

@@ -25,7 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
-from verify.diagnose.engine import Engine, Fit
+from verify.diagnose.engine import Engine
 
 # the chamber nominal's calibrated parameters and the synthesis's truth key for each
 TRUTH_KEYS = {"v_air0_mL": "v_air0_mL", "valve_C_m3_per_s_Pa": "sonic_conductance_m3_per_s_Pa",
@@ -40,10 +40,7 @@ def truth_theta(truth: dict) -> dict[str, float]:
 
 
 def _chi2(engine: Engine, theta: dict) -> dict[str, float]:
-    pred = engine.predict(theta, [], engine.win_all)
-    resid = {ch: pred[ch] - engine.data.outputs[ch] for ch in engine.nominal.outputs}
-    f = Fit(augs=[], names=[], params=[], theta=theta, sigma={}, pred=pred, resid=resid, cost=1.0, n_res=1, nfev=0)
-    return engine.metrics(f)["chi2_heldout"]
+    return engine.evaluate(theta, []).metrics["chi2_heldout"]
 
 
 def _engine(syn):

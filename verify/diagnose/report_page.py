@@ -123,8 +123,11 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
                      + ", ".join(f"<code>{html.escape(k)}</code>" for k in al["indistinguishable_from"])
                      + f" ({html.escape(al['why'])}; the first in effects.md order is named).</p>")
     thr = d["threshold"]
-    parts.append(f"<p>Naming threshold: held-out improvement of the beat-averaged residual above "
-                 f"{100 * thr['heldout_improvement']:.1f} %, a lower BIC and a lower raw held-out error. "
+    profiled = bool(thr.get("profiled"))
+    parts.append(f"<p>Naming threshold: held-out improvement of the beat-averaged residual"
+                 + (" (profiled: only the structure no small change of the calibrated parameters explains)"
+                    if profiled else "")
+                 + f" above {100 * thr['heldout_improvement']:.1f} %, a lower BIC and a lower raw held-out error. "
                  f"{html.escape(thr.get('how', ''))}</p>")
     rows = []
     for c in ch:
@@ -146,21 +149,24 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
         for c, u in d["unexplained"].items():
             iv = ", ".join(f"{a:.2f}-{b:.2f}" for a, b in u["phase_intervals_z_gt_3"]) or "spread over the beat"
             parts.append(f"<p><b>Unexplained structure on {html.escape(c)}</b>: held-out chi2 per phase bin "
-                         f"{u['chi2_per_bin']:.1f} (threshold {u['threshold']:.2f}); beat phases with |z| &gt; 3: "
+                         + ("(profiled) " if u.get("profiled") else "") + f"{u['chi2_per_bin']:.1f} (threshold {u['threshold']:.2f}); beat phases with |z| &gt; 3: "
                          f"{html.escape(iv)}.</p>")
     rows = []
     for r in d["ranking"]:
         if not r.get("applicable", True):
-            rows.append([r["family"], "", "", "", "", "", "", "not applicable: " + r["note"]])
+            rows.append([r["family"]] + [""] * (7 if profiled else 6) + ["not applicable: " + r["note"]])
             continue
         pv = "; ".join(f"{k} = {v['value']:.4g} +- {v['sigma']:.2g}" for k, v in r["parameters"].items())
-        rows.append([r["family"], r["variant"], f"{r['heldout_improvement_pct']:.2f} %",
-                     f"{r['heldout_improvement_raw_pct']:.2f} %", r["delta_aic"], r["delta_bic"],
-                     "yes" if r["significant"] else "no", pv + (f" (ties: {', '.join(r['aliases'])})"
-                                                                if r["aliases"] else "")])
+        row = [r["family"], r["variant"], f"{r['heldout_improvement_pct']:.2f} %"]
+        if profiled:
+            row.append(f"{r['heldout_improvement_unprofiled_pct']:.2f} %")
+        rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f} %", r["delta_aic"], r["delta_bic"],
+                           "yes" if r["significant"] else "no", pv + (f" (ties: {', '.join(r['aliases'])})"
+                                                                      if r["aliases"] else "")])
+    head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
+    head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(
-        rows, ["family", "channel", "held-out improvement (beat-avg)", "held-out improvement (raw)", "dAIC", "dBIC",
-               "significant", "fitted effect parameters"]))
+        rows, head + ["held-out improvement (raw)", "dAIC", "dBIC", "significant", "fitted effect parameters"]))
     if len(d["forward_search"]) > 1:
         srows = [[s["step"], s["added"] or "(stop: nothing significant)",
                   f"{100 * s['heldout_improvement']:.2f} %" if s.get("heldout_improvement") is not None else ""]

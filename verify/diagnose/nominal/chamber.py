@@ -215,6 +215,11 @@ class Chamber(NominalModel):
     shooting_beats = 1
     n_states = 2
     threshold_file = "chamber.json"
+    # CHOICE: held-out improvements are profiled over the calibration's parameters (engine.compare). The
+    # held-out beats, often at another set point, resolve 0.2-2 % errors in valve C and the dead band the
+    # training beats leave (a 1.6 % error in C alone gives a held-out chi2 of 30 where the truth gives 1.4),
+    # so unprofiled, any family's refit buys up to 20 % on recordings without an effect by moving them.
+    profile_heldout = True
     max_nfev = 20  # least-squares iterations per fit (each start is close: the bench values or the last fit)
 
     def prepare(self, recording) -> Prepared:
