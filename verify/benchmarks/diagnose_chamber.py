@@ -81,29 +81,36 @@ def _setup(quick: bool) -> tuple[int, int, float]:
     return (1, 2, 20.0) if quick else (5, 10, 60.0)
 
 
-def family_benchmark(quick: bool) -> dict:
-    import sys
-    from types import SimpleNamespace
-
-    from verify.diagnose.bench_cases import run_cases
+def benchmark_cases(n_fam: int, n_none: int) -> list[tuple[str, int]]:
+    """(effect, seed) of every case, in rounds: the k-th recording of every family, then that round's
+    share of the no-effect ones, so a run stopped early still covers every family and some no-effect
+    cases. The seeds are those of the plain family-major listing (SEED0 + 100 i + k), whatever the order."""
     from verify.synth import FAMILIES
 
-    n_fam, n_none, dur = _setup(quick)
-    cases = [(f, k) for f in FAMILIES for k in range(n_fam)] + [("none", k) for k in range(n_none)]
-    seeded = [(eff, SEED0 + 100 * i + k) for i, (eff, k) in enumerate(cases)]
+    listing = [(f, k) for f in FAMILIES for k in range(n_fam)] + [("none", k) for k in range(n_none)]
+    seed = {case: SEED0 + 100 * i + case[1] for i, case in enumerate(listing)}
+    rounds = max(n_fam, 1)
+    order = []
+    for r in range(rounds):
+        order += [(f, r) for f in FAMILIES if r < n_fam]
+        order += [("none", j) for j in range(n_none) if j % rounds == r]
+    return [(eff, seed[(eff, k)]) for eff, k in order]
 
-    def progress(r: dict) -> None:
-        print(f"  chamber case {r['effect']} seed {r['seed']}: named {r['named']} ({r['timing_s']:.0f} s)",
-              file=sys.stderr, flush=True)
 
-    rows = []
-    for r in run_cases(seeded, dur, progress=progress):
-        eff = r["effect"]
-        ok = r["named"] == eff
-        rows.append({"effect": eff, "seed": r["seed"], "named": r["named"], "correct": ok,
-                     "size_rel_noise": r["truth"]["size_rel_noise"], "seconds": round(r["timing_s"], 1),
-                     "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
-                                  if ok and eff != "none" else None)})
+def case_row(r: dict) -> dict:
+    """One diagnosed case, scored against its truth (the rows ``score`` reads)."""
+    from types import SimpleNamespace
+
+    eff = r["effect"]
+    ok = r["named"] == eff
+    return {"effect": eff, "seed": r["seed"], "named": r["named"], "effects": r.get("effects"), "correct": ok,
+            "size_rel_noise": r["truth"]["size_rel_noise"], "seconds": round(r["timing_s"], 1),
+            "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
+                         if ok and eff != "none" else None)}
+
+
+def score(rows: list[dict]) -> dict:
+    """The benchmark's keys from scored rows (all of a run, or the rows a stopped run logged)."""
     eff_rows = [r for r in rows if r["effect"] != "none"]
     none_rows = [r for r in rows if r["effect"] == "none"]
     named_ok = [r for r in eff_rows if r["correct"]]
@@ -113,14 +120,42 @@ def family_benchmark(quick: bool) -> dict:
         sel = [r for r in eff_rows if lo <= r["size_rel_noise"] < hi]
         curve.append({"size_rel_noise": [lo, hi], "n": len(sel),
                       "accuracy": float(np.mean([r["correct"] for r in sel])) if sel else None})
+    mean = (lambda xs: float(np.mean(xs)) if xs else None)
     return {
-        "chamber_family_accuracy": float(np.mean([r["correct"] for r in eff_rows])),
-        "chamber_none_accuracy": float(np.mean([r["correct"] for r in none_rows])),
-        "chamber_param_within_20pct": (float(np.mean([bool(r["param_ok"]) for r in named_ok]))
-                                       if named_ok else None),
+        "chamber_family_accuracy": mean([r["correct"] for r in eff_rows]),
+        "chamber_none_accuracy": mean([r["correct"] for r in none_rows]),
+        "chamber_param_within_20pct": mean([bool(r["param_ok"]) for r in named_ok]),
         "chamber_detection_curve": curve, "chamber_cases": rows,
-        "chamber_benchmark_setup": f"{n_fam} per family x {len(FAMILIES)} families + {n_none} none, {dur:g} s each",
+        "chamber_cases_run": {"effect": len(eff_rows), "none": len(none_rows)},
     }
+
+
+def family_benchmark(quick: bool) -> dict:
+    """Every case diagnosed and scored. COMPLIANCE_CHAMBER_LOG names a file that gets one JSON line per
+    case as it finishes (``python -m verify.benchmarks.diagnose_chamber --score FILE`` scores it)."""
+    import json
+    import os
+    import sys
+
+    from verify.diagnose.bench_cases import run_cases
+    from verify.synth import FAMILIES
+
+    n_fam, n_none, dur = _setup(quick)
+    log = os.environ.get("COMPLIANCE_CHAMBER_LOG")
+    rows = []
+
+    def progress(r: dict) -> None:
+        rows.append(case_row(r))
+        print(f"  chamber case {r['effect']} seed {r['seed']}: named {r['named']} ({r['timing_s']:.0f} s)",
+              file=sys.stderr, flush=True)
+        if log:
+            with open(log, "a") as fh:  # appended whole lines: a stopped run leaves whole cases
+                fh.write(json.dumps(rows[-1]) + "\n")
+
+    run_cases(benchmark_cases(n_fam, n_none), dur, progress=progress)
+    out = score(rows)
+    out["chamber_benchmark_setup"] = f"{n_fam} per family x {len(FAMILIES)} families + {n_none} none, {dur:g} s each"
+    return out
 
 
 def run(quick: bool, explicit: bool = False) -> dict:
@@ -138,5 +173,10 @@ if __name__ == "__main__":
     import json
     import sys
 
-    res = time_60s(True) if "--time-only" in sys.argv else run("--quick" in sys.argv)
+    if "--score" in sys.argv:
+        with open(sys.argv[sys.argv.index("--score") + 1]) as fh:
+            res = score([json.loads(line) for line in fh if line.strip()])
+        res.pop("chamber_cases")
+    else:
+        res = time_60s(True) if "--time-only" in sys.argv else run("--quick" in sys.argv)
     print(json.dumps(res, indent=1))
