@@ -266,3 +266,35 @@ def test_benchmark_compares_the_planted_channel_hypothesis_of_channel_families()
     assert not _param_ok(d, {"effect": "channel_skew", "parameters": {"channel": "w_mm", "skew_s": 5e-4}})
     assert _param_ok(d, {"effect": "sensor_lag", "parameters": {"channel": "w_mm", "tau_s": 2e-3}}) is None
     assert _param_ok(d, {"effect": "pneumatic_line", "parameters": {"delay_s": 3.5e-3}})
+
+
+def test_benchmark_rounds_keep_the_seeds_of_the_family_major_listing():
+    from verify.benchmarks.diagnose_chamber import SEED0, benchmark_cases
+    from verify.synth import FAMILIES
+
+    cases = benchmark_cases(5, 10)
+    # the same 85 (effect, seed) pairs as the listing the benchmark always used: family i, recording k
+    listing = [(f, SEED0 + 100 * (5 * i + k) + k) for i, f in enumerate(FAMILIES) for k in range(5)]
+    listing += [("none", SEED0 + 100 * (5 * len(FAMILIES) + j) + j) for j in range(10)]
+    assert sorted(cases) == sorted(listing) and len(set(cases)) == 85
+    # a round is every family once, then two of the no-effect recordings
+    first = cases[:len(FAMILIES) + 2]
+    assert [e for e, _ in first[:len(FAMILIES)]] == list(FAMILIES)
+    assert [e for e, _ in first[len(FAMILIES):]] == ["none", "none"]
+    # the 2-per-family sample is the plain listing's first two recordings of each family
+    assert ("gas_polytropic", SEED0 + 100 * 2) in benchmark_cases(2, 4)
+
+
+def test_benchmark_score_counts_a_stopped_run():
+    from verify.benchmarks.diagnose_chamber import score
+
+    rows = [{"effect": "air_leak", "named": "air_leak", "correct": True, "size_rel_noise": 0.5, "param_ok": True},
+            {"effect": "air_leak", "named": "air_leak", "correct": True, "size_rel_noise": 0.6, "param_ok": False},
+            {"effect": "orifice_law", "named": "none", "correct": False, "size_rel_noise": 0.3, "param_ok": None},
+            {"effect": "none", "named": "none", "correct": True, "size_rel_noise": 0.0, "param_ok": None}]
+    s = score(rows)
+    assert s["chamber_family_accuracy"] == pytest.approx(2 / 3)
+    assert s["chamber_none_accuracy"] == 1.0 and s["chamber_param_within_20pct"] == 0.5
+    assert s["chamber_cases_run"] == {"effect": 3, "none": 1}
+    assert [c["n"] for c in s["chamber_detection_curve"]] == [1, 1, 1, 0]
+    assert score([])["chamber_family_accuracy"] is None

@@ -241,10 +241,12 @@ class Engine:
     def metrics(self, f: Fit) -> dict:
         """Raw rms per channel and part, and the held-out beat-averaged (phase-binned) error."""
         out = {"train_rms": {}, "heldout_rms": {}, "heldout_struct_rms": {}, "chi2_heldout": {}}
+        means, ses = {}, {}
         for ch, r in f.resid.items():
             out["train_rms"][ch] = float(np.sqrt(np.nanmean(r[self.train_mask] ** 2)))
             out["heldout_rms"][ch] = float(np.sqrt(np.nanmean(r[self.held_mask] ** 2)))
             m, se, _ = signals.phase_binned(r, self.beat, self.phase, self.beats_held, NBINS)
+            means[ch], ses[ch] = m, se
             out["heldout_struct_rms"][ch] = float(np.sqrt(np.nanmean(m ** 2)))
             out.setdefault("heldout_floor_ms", {})[ch] = float(np.nanmean(se ** 2))  # noise floor of the average
             with np.errstate(invalid="ignore", divide="ignore"):
@@ -252,7 +254,10 @@ class Engine:
         if not self.norm:  # the first fit (the nominal) fixes each channel's weight
             self.norm = {ch: max(out["heldout_rms"][ch], 1e-12) for ch in f.resid}
         out["J_struct"] = float(sum((out["heldout_struct_rms"][ch] / self.norm[ch]) ** 2 for ch in f.resid))
-        out["heldout_binned"] = self._binned(f.resid)
+        # every channel's beat-averaged residual in one vector, weighted so its squared norm is J_struct
+        # (NaN where a phase bin holds no sample), and the bins' standard errors (profiling works on these)
+        out["heldout_binned"] = np.concatenate([means[ch] / self.norm[ch] / np.sqrt(NBINS) for ch in f.resid])
+        out["heldout_binned_se"] = np.concatenate([ses[ch] for ch in f.resid])
         out["J_floor"] = float(sum(out["heldout_floor_ms"][ch] / self.norm[ch] ** 2 for ch in f.resid))
         out["J_raw"] = float(sum((out["heldout_rms"][ch] / self.norm[ch]) ** 2 for ch in f.resid))
         mse_train = 2.0 * f.cost / max(f.n_res, 1)
@@ -260,15 +265,6 @@ class Engine:
         out["aic"] = float(n_eff * np.log(mse_train) + 2 * len(f.names))
         out["bic"] = float(n_eff * np.log(mse_train) + len(f.names) * np.log(n_eff))
         return out
-
-    def _binned(self, resid: dict) -> np.ndarray:
-        """The held-out beat-averaged residual of every output channel, one vector weighted so that its
-        squared norm is J_struct (NaN where a phase bin holds no sample)."""
-        parts = []
-        for ch in self.nominal.outputs:
-            m, _, _ = signals.phase_binned(resid[ch], self.beat, self.phase, self.beats_held, NBINS)
-            parts.append(m / self.norm[ch] / np.sqrt(NBINS))
-        return np.concatenate(parts)
 
     def profile_basis(self, f: Fit) -> np.ndarray:
         """How the held-out beat-averaged residual moves with each of the fit's parameters: one column
@@ -283,21 +279,11 @@ class Engine:
             theta = dict(f.theta)
             step = max(1e-3 * abs(theta[name]), 1e-3 * p.scale)
             theta[name] = theta[name] + step if theta[name] + step <= p.upper else theta[name] - step
-            pred = self.predict(theta, f.augs, self.win_all)
-            col = self._binned({ch: pred[ch] - self.data.outputs[ch] for ch in self.nominal.outputs}) - v0
+            col = self.evaluate(theta, f.augs).metrics["heldout_binned"] - v0
             norm = np.sqrt(np.nansum(col ** 2))
             if norm > 0:
                 cols.append(col / norm)
         return np.array(cols).T if cols else np.zeros((v0.size, 0))
-
-    def _profiled(self, v: np.ndarray, basis: np.ndarray, ok: np.ndarray) -> float:
-        """Squared norm of v's part (on the bins ``ok``) that no combination of the basis columns explains."""
-        x = v[ok]
-        if basis.shape[1]:
-            a = basis[ok]
-            coef = np.linalg.lstsq(a, x, rcond=1e-8)[0]
-            x = x - a @ coef
-        return float(x @ x)
 
     # ---------------------------------------------------------------- comparison
     def compare(self, base: Fit, cand: Fit, basis: np.ndarray | None = None) -> dict:
@@ -313,7 +299,8 @@ class Engine:
             # explain counts, for base and candidate alike (a calibration error is not an effect).
             vb, vc = mb["heldout_binned"], mc["heldout_binned"]
             ok = np.isfinite(vb) & np.isfinite(vc) & np.all(np.isfinite(basis), axis=1)
-            jb, jc = self._profiled(vb, basis, ok), self._profiled(vc, basis, ok)
+            xb, xc = _outside(basis[ok], vb[ok]), _outside(basis[ok], vc[ok])
+            jb, jc = float(xb @ xb), float(xc @ xc)
             imp = (jb - jc) / max(jb, mb["J_floor"]) if max(jb, mb["J_floor"]) > 0 else 0.0
             out["J_profiled"] = jc
         imp_raw = 1.0 - mc["J_raw"] / mb["J_raw"] if mb["J_raw"] > 0 else 0.0
@@ -454,22 +441,17 @@ class Engine:
         that no small change of the fit's parameters explains (``profile_basis``), the channels
         whitened by their standard errors together."""
         basis = self.profile_basis(f)
-        zs, scale = [], []
-        for ch in self.nominal.outputs:
-            m, se, _ = signals.phase_binned(f.resid[ch], self.beat, self.phase, self.beats_held, NBINS)
-            with np.errstate(invalid="ignore", divide="ignore"):
-                zs.append(m / se)
-                scale.append(self.norm[ch] * np.sqrt(NBINS) / se)  # J-space column -> z-space column
-        z, sc = np.concatenate(zs), np.concatenate(scale)
+        se = f.metrics["heldout_binned_se"]
+        reps = np.repeat([self.norm[ch] * np.sqrt(NBINS) for ch in f.resid], NBINS)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sc = reps / se  # J-space -> z-space (m / se) for the residual and the basis columns alike
+        z = f.metrics["heldout_binned"] * sc
         ok = np.isfinite(z) & np.isfinite(sc) & np.all(np.isfinite(basis), axis=1)
         r = np.full(z.size, np.nan)
-        x = z[ok]
-        if basis.shape[1]:
-            a = basis[ok] * sc[ok, None]
-            x = x - a @ np.linalg.lstsq(a, x, rcond=1e-8)[0]
-        r[ok] = x
-        return {ch: float(np.nanmean(r[k * NBINS:(k + 1) * NBINS] ** 2)) if np.any(ok[k * NBINS:(k + 1) * NBINS])
-                else float("nan") for k, ch in enumerate(self.nominal.outputs)}
+        r[ok] = _outside(basis[ok] * sc[ok, None], z[ok])
+        with np.errstate(invalid="ignore"):
+            return {ch: float(np.nanmean(r[k * NBINS:(k + 1) * NBINS] ** 2)) if np.any(ok[k * NBINS:(k + 1) * NBINS])
+                    else float("nan") for k, ch in enumerate(f.resid)}
 
     def _unexplained(self, final: Fit, located: dict) -> dict | None:
         thr = self.threshold["unexplained_chi2"]
@@ -519,6 +501,13 @@ class Engine:
         arr["phase_input_mean"] = qm
         arr["input_name"] = u_name
         return arr
+
+
+def _outside(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """The part of x that no combination of a's columns explains (least squares)."""
+    if not a.shape[1]:
+        return x
+    return x - a @ np.linalg.lstsq(a, x, rcond=1e-8)[0]
 
 
 def _mask(n: int, windows) -> np.ndarray:
