@@ -364,7 +364,9 @@ class Engine:
                                              self.train_mask, self.held_mask) for ch in self.nominal.outputs}
         located_after = {ch: locate_channel(self.data, ch, final.resid[ch], self.beats_all, self.beats_held,
                                             self.train_mask, self.held_mask) for ch in self.nominal.outputs}
-        unexplained = self._unexplained(final, located_after)
+        # profiled like the naming test: structure a recalibration would remove is not unexplained
+        prof_chi2 = self.profiled_chi2(final) if self.nominal.profile_heldout else None
+        unexplained = self._unexplained(final, located_after, prof_chi2)
         effects = list(dict.fromkeys(a.key.split("[")[0] for a in named))  # a family once, first place
         effect = effects[0] if effects else (VERDICT_UNEXPLAINED if unexplained else VERDICT_NONE)
         if unexplained:  # structure no family explains comes last, after the named families
@@ -384,8 +386,8 @@ class Engine:
             for ch in self.nominal.outputs}
         fitj["heldout_chi2_per_bin_before"] = nominal_fit.metrics["chi2_heldout"]
         fitj["heldout_chi2_per_bin_after"] = final.metrics["chi2_heldout"]
-        if final.metrics.get("chi2_heldout_profiled") is not None:
-            fitj["heldout_chi2_per_bin_after_profiled"] = final.metrics["chi2_heldout_profiled"]
+        if prof_chi2 is not None:
+            fitj["heldout_chi2_per_bin_after_profiled"] = prof_chi2
         fitj["units"] = {ch: self.nominal.units.get(ch, "") for ch in self.nominal.outputs}
         fitj["beats"] = {"train": len(self.beats_train), "heldout": len(self.beats_held)}
         params = _param_table(final, self.nominal_params)
@@ -453,11 +455,9 @@ class Engine:
             return {ch: float(np.nanmean(r[k * NBINS:(k + 1) * NBINS] ** 2)) if np.any(ok[k * NBINS:(k + 1) * NBINS])
                     else float("nan") for k, ch in enumerate(f.resid)}
 
-    def _unexplained(self, final: Fit, located: dict) -> dict | None:
+    def _unexplained(self, final: Fit, located: dict, prof: dict | None) -> dict | None:
+        """Channels whose held-out chi2 per bin (``prof``: profiled, when given) exceeds the threshold."""
         thr = self.threshold["unexplained_chi2"]
-        # profiled like the naming test: structure a recalibration would remove is not unexplained
-        prof = self.profiled_chi2(final) if self.nominal.profile_heldout else None
-        final.metrics["chi2_heldout_profiled"] = prof
         out = {}
         for ch in self.nominal.outputs:
             chi2 = prof[ch] if prof is not None else final.metrics["chi2_heldout"][ch]
