@@ -29,6 +29,7 @@ from verify.diagnose.locate import NBINS, locate_channel
 TRAIN_FRACTION = 0.6
 MAX_FAMILIES = 3          # forward-search depth
 ALIAS_FLOORS = 0.2        # hypotheses closer than this many beat-average noise floors are tied
+BIC_DECISIVE = 10.0       # a BIC this much higher is 'very strong' evidence against (Kass and Raftery 1995)
 MAX_NFEV = 80             # least-squares iterations per fit (a good start is always given)
 # candidate fits run concurrently on this many threads: the machine's cores unless
 # COMPLIANCE_DIAG_THREADS (a positive integer; 1 = serial) says otherwise
@@ -339,15 +340,22 @@ class Engine:
                 break
             best_a, best_fit, best_cmp = sig[0]
             group = groups.get(best_a.key, [best_a.key])
-            if len(group) > 1:
-                # Indistinguishable hypotheses: the first in effects.md order is named, all are reported.
-                order = sorted(group, key=lambda k: (EFFECT_NAMES.index(k.split("[")[0]), k))
+            by_key = {r[0].key: r for r in sig}
+            tied = [k for k in group if k in by_key]  # a tie with a hypothesis that fails the tests is no tie
+            if len(tied) > 1:
+                # CHOICE: hypotheses the held-out beats cannot tell apart are told apart by the information
+                # criterion on the training beats where it is decisive (BIC more than BIC_DECISIVE above the
+                # lowest drops out); of those left, the first in effects.md order is named. All are reported.
+                low = min(by_key[k][2]["delta_bic"] for k in tied)
+                order = sorted(tied, key=lambda k: (by_key[k][2]["delta_bic"] > low + BIC_DECISIVE,
+                                                    EFFECT_NAMES.index(k.split("[")[0]), k))
                 pick = order[0]
-                if pick != best_a.key:
-                    best_a, best_fit, best_cmp = next(r for r in rows if r[0].key == pick)
+                best_a, best_fit, best_cmp = by_key[pick]
                 aliases.append({"named": pick, "indistinguishable_from": [k for k in order if k != pick],
                                 "why": f"held-out beat-averaged errors within {ALIAS_FLOORS} noise floors of "
-                                       "each other: the recording cannot tell them apart"})
+                                       "each other: the held-out beats cannot tell them apart; named the first in "
+                                       f"effects.md order of those within {BIC_DECISIVE:g} of the lowest BIC on the "
+                                       "training beats"})
             steps.append({"step": len(named) + 1, "added": best_a.key, "ranking": step_rows,
                           "heldout_improvement": best_cmp["heldout_improvement"]})
             named.append(best_a)

@@ -121,7 +121,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
     for al in d["aliases"]:
         parts.append(f"<p>Named <code>{html.escape(al['named'])}</code>; indistinguishable on this recording from "
                      + ", ".join(f"<code>{html.escape(k)}</code>" for k in al["indistinguishable_from"])
-                     + f" ({html.escape(al['why'])}; the first in effects.md order is named).</p>")
+                     + f" ({html.escape(al['why'])}).</p>")
     thr = d["threshold"]
     profiled = bool(thr.get("profiled"))
     parts.append(f"<p>Naming threshold: held-out improvement of the beat-averaged residual"
