@@ -196,3 +196,51 @@ def test_profiled_comparison_discounts_a_calibration_error_but_keeps_a_planted_e
     cand = eng.fit([zc], start=fitted.theta)
     prof = eng.compare(fitted, cand, eng.profile_basis(fitted))
     assert prof["heldout_improvement"] > 0.5, prof
+
+
+def _series_stand_in(family: str) -> type[Augmentation]:
+    class Series(Augmentation):  # Zc * Q under any family's name: two of them are the same hypothesis
+        name = family
+        description = "test stand-in"
+        hooks = frozenset({"series"})
+
+        def parameters(self, nominal, data):
+            return [Param("Z_mmHg_s_per_mL", "mmHg s/mL", 0.005, 0.0, 1.0, "", 0.01)]
+
+        def apply(self, hook, payload, p, ctx):
+            if hook != "series":
+                return payload
+            return dict(payload, drop_mmHg=payload["drop_mmHg"] + p["Z_mmHg_s_per_mL"] * payload["q_mLs"])
+    return Series
+
+
+def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_tests(monkeypatch):
+    rec, _ = make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)
+    fams = [_series_stand_in("series_resistance"), _series_stand_in("membrane_nonlinear_elasticity")]
+    d = Engine(NOM, NOM.prepare(rec), families=fams).run()
+    # identical hypotheses tie on the held-out beats and in BIC: the first in effects.md order is named
+    assert d.effect == "membrane_nonlinear_elasticity"
+    assert d.aliases and d.aliases[0]["indistinguishable_from"] == ["series_resistance"]
+    # the same tie where the twin fails a naming test (as if its BIC were higher): it is no alternative
+    real = Engine.compare
+
+    def twin_fails(self, base, cand, basis=None):
+        out = real(self, base, cand, basis)
+        if cand.augs and cand.augs[-1].name == "membrane_nonlinear_elasticity":
+            out["significant"] = False
+        return out
+
+    monkeypatch.setattr(Engine, "compare", twin_fails)
+    d = Engine(NOM, NOM.prepare(rec), families=fams).run()
+    assert d.effect == "series_resistance" and not d.aliases
+
+    def twin_bic_higher(self, base, cand, basis=None):
+        out = real(self, base, cand, basis)
+        if cand.augs and cand.augs[-1].name == "membrane_nonlinear_elasticity":
+            out["delta_bic"] += 20.0  # very strong evidence against it on the training beats
+        return out
+
+    monkeypatch.setattr(Engine, "compare", twin_bic_higher)
+    d = Engine(NOM, NOM.prepare(rec), families=fams).run()
+    assert d.effect == "series_resistance"
+    assert d.aliases[0]["indistinguishable_from"] == ["membrane_nonlinear_elasticity"]
