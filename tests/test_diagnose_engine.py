@@ -114,9 +114,9 @@ def test_structure_no_family_explains_is_unexplained_and_located():
     assert 0.25 / period < (centre[0] + centre[1]) / 2 < 0.6 / period
 
 
-def test_any_augmentation_class_plugs_in_without_touching_the_engine():
-    class HalfOhm(Augmentation):  # a stand-in family defined here, not in the registry
-        name = "series_resistance"
+def _series_stand_in(family: str) -> type[Augmentation]:
+    class Series(Augmentation):  # Zc * Q under any family's name: two of them are the same hypothesis
+        name = family
         description = "test stand-in"
         hooks = frozenset({"series"})
 
@@ -127,6 +127,11 @@ def test_any_augmentation_class_plugs_in_without_touching_the_engine():
             if hook != "series":
                 return payload
             return dict(payload, drop_mmHg=payload["drop_mmHg"] + p["Z_mmHg_s_per_mL"] * payload["q_mLs"])
+    return Series
+
+
+def test_any_augmentation_class_plugs_in_without_touching_the_engine():
+    HalfOhm = _series_stand_in("series_resistance")  # a stand-in family defined here, not in the registry
 
     rec, truth = make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)
     eng = Engine(NOM, NOM.prepare(rec), families=[HalfOhm])
@@ -196,22 +201,6 @@ def test_profiled_comparison_discounts_a_calibration_error_but_keeps_a_planted_e
     cand = eng.fit([zc], start=fitted.theta)
     prof = eng.compare(fitted, cand, eng.profile_basis(fitted))
     assert prof["heldout_improvement"] > 0.5, prof
-
-
-def _series_stand_in(family: str) -> type[Augmentation]:
-    class Series(Augmentation):  # Zc * Q under any family's name: two of them are the same hypothesis
-        name = family
-        description = "test stand-in"
-        hooks = frozenset({"series"})
-
-        def parameters(self, nominal, data):
-            return [Param("Z_mmHg_s_per_mL", "mmHg s/mL", 0.005, 0.0, 1.0, "", 0.01)]
-
-        def apply(self, hook, payload, p, ctx):
-            if hook != "series":
-                return payload
-            return dict(payload, drop_mmHg=payload["drop_mmHg"] + p["Z_mmHg_s_per_mL"] * payload["q_mLs"])
-    return Series
 
 
 def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_tests(monkeypatch):

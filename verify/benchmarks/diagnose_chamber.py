@@ -10,7 +10,8 @@ correctly named, the planted parameter fitted within 20 %), plus
 ``chamber_detection_curve`` (accuracy per effect-size bin relative to noise).
 Full: 5 recordings per family and 10 without effect, 60 s each; quick: 1 per
 family and 2 without, 20 s each (all fifteen families of verify.synth since
-issue 6 made the last seven real: the full run is an estimated 1.5 hours on 2 cores).
+issue 6 made the last seven real: the full run is an estimated 2 hours on 2 cores, a round of
+17 cases about 22 minutes).
 Channel-specific families (sensor_gain_offset, sensor_lag, channel_skew) are
 compared on the planted channel's hypothesis. Never: assert a goal.
 """
@@ -159,7 +160,7 @@ def family_benchmark(quick: bool) -> dict:
 
 
 def run(quick: bool, explicit: bool = False) -> dict:
-    """The family benchmark takes an estimated 1.5 hours in full (85 diagnoses of 60 s recordings on 2 cores), so
+    """The family benchmark takes an estimated 2 hours in full (85 diagnoses of 60 s recordings on 2 cores), so
     it runs only when this group is named: `compliance bench --only diagnose_chamber`."""
     out = time_60s(quick)
     if explicit:
