@@ -323,11 +323,13 @@ class Engine:
         ranking: list[dict] = []
         aliases: list[dict] = []
         remaining = list(self.candidates)
+        basis, basis_fit = None, None  # the last step's profile basis and the fit it was taken at
         while remaining and len(named) < MAX_FAMILIES:
             # every candidate's fit is independent of the others: fitted concurrently (the
             # replays and the linear algebra release the GIL), collected in candidate order
             fits = self._map(lambda a: self.fit(named + [a], start=current.theta), remaining)
             basis = self.profile_basis(current) if self.nominal.profile_heldout else None
+            basis_fit = current
             rows = [(a, cand, self.compare(current, cand, basis)) for a, cand in zip(remaining, fits)]
             rows.sort(key=lambda r: -r[2]["heldout_improvement"])
             groups = self._alias_groups(current, rows)
@@ -373,7 +375,9 @@ class Engine:
         located_after = {ch: locate_channel(self.data, ch, final.resid[ch], self.beats_all, self.beats_held,
                                             self.train_mask, self.held_mask) for ch in self.nominal.outputs}
         # profiled like the naming test: structure a recalibration would remove is not unexplained
-        prof_chi2 = self.profiled_chi2(final) if self.nominal.profile_heldout else None
+        # a search that stopped for want of a significant family already has the final fit's basis
+        reuse = basis if basis_fit is final else None
+        prof_chi2 = self.profiled_chi2(final, reuse) if self.nominal.profile_heldout else None
         unexplained = self._unexplained(final, located_after, prof_chi2)
         effects = list(dict.fromkeys(a.key.split("[")[0] for a in named))  # a family once, first place
         effect = effects[0] if effects else (VERDICT_UNEXPLAINED if unexplained else VERDICT_NONE)
@@ -446,11 +450,11 @@ class Engine:
                     groups[b.key].append(a.key)
         return groups
 
-    def profiled_chi2(self, f: Fit) -> dict[str, float]:
+    def profiled_chi2(self, f: Fit, basis: np.ndarray | None = None) -> dict[str, float]:
         """Per channel, the held-out chi-square per phase bin of the part of the beat-averaged residual
         that no small change of the fit's parameters explains (``profile_basis``), the channels
-        whitened by their standard errors together."""
-        basis = self.profile_basis(f)
+        whitened by their standard errors together. ``basis``: ``profile_basis(f)`` if already taken."""
+        basis = self.profile_basis(f) if basis is None else basis
         se = f.metrics["heldout_binned_se"]
         reps = np.repeat([self.norm[ch] * np.sqrt(NBINS) for ch in f.resid], NBINS)
         with np.errstate(invalid="ignore", divide="ignore"):
