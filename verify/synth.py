@@ -16,6 +16,9 @@ slot value is scaled (the imprint is close to linear in it) until the largest
 imprint rms over the measured channels p_fluid, p_air, w is ``size_rel_noise``
 (0.3-0.7, seeded) times that channel's sensor noise rms: the effect is below
 the noise of the raw residual, and the loop masks what it regulates (volume).
+Where the operating point cannot carry the effect at that size (at the top of
+its plausible range the imprint stays off it by more than a factor 2) the
+operating point is redrawn (``REDRAW_FACTOR``, ``MAX_REDRAWS``).
 
 The truth (effect, parameters, imprint) goes to ``truth.json`` BESIDE the
 recording, never into the recording or its sidecar. Never: import or call the
@@ -44,6 +47,13 @@ from ref.plant_params import (A_AIR_LEAK_C, A_ELASTIC_K3_Pa_per_mm3, A_EXHAUST_C
 SYNTH_N_SUB = 4  # CHOICE: 4 RK4 steps per 2 ms tick (the diagnosis: one Heun step per 1.95 ms log sample)
 SETTLE_S = 5.0
 CONCEAL_RANGE = (0.3, 0.7)  # imprint rms / sensor noise rms, drawn per recording
+# CHOICE: an operating point where the effect cannot be sized within a factor 2 of its drawn size inside its
+# plausible range is redrawn (own seeded stream, at most MAX_REDRAWS times): e.g. supply_droop, whose imprint
+# scales with the supply opening, left 0.005 x noise at 0.6 on a record whose valve barely opens to supply
+# (a record that tests nothing), and 1.3 x noise at 0.005 on one where the valve saturates (not concealed).
+# The truth says how many redraws it took (``operating_redraws``).
+REDRAW_FACTOR = 2.0
+MAX_REDRAWS = 8
 NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
 
 
@@ -156,7 +166,8 @@ def _operating(rng: np.random.Generator, duration_s: float, bench: Bench = BENCH
             "orifice_setting_in2": float(area_in2), "p_mean_target_mmHg": p_mean_Pa / PA_PER_MMHG}
 
 
-def _true_bench(rng: np.random.Generator, op: dict, bench: Bench) -> tuple[Bench, dict]:
+def _true_bench(rng: np.random.Generator, op: dict, bench: Bench,
+                logger_input_noise: bool = True) -> tuple[Bench, dict]:
     f = {k: float(1.0 + rng.uniform(-u, u)) for k, u in PERTURB.items()}
     mb = replace(bench.membrane, spring_lbf_per_in=bench.membrane.spring_lbf_per_in * f["spring_lbf_per_in"])
     air = replace(bench.air, v_air0_mL=bench.air.v_air0_mL * f["v_air0_mL"])
@@ -169,6 +180,8 @@ def _true_bench(rng: np.random.Generator, op: dict, bench: Bench) -> tuple[Bench
                  systole_fraction=op["systole_fraction"],
                  orifice_area_in2=op["orifice_setting_in2"] * f["orifice_area_in2"])
     true = replace(bench, membrane=mb, air=air, valve=vv, loop=lp)
+    if not logger_input_noise:
+        true = replace(true, noise=replace(true.noise, flow_rms_Lmin=0.0, valve_readback_rms_mV=0.0))
     values = {"spring_lbf_per_in": mb.spring_lbf_per_in, "v_air0_mL": air.v_air0_mL,
               "sonic_conductance_m3_per_s_Pa": vv.sonic_conductance_m3_per_s_Pa,
               "deadband_lo_mV": vv.deadband_lo_mV, "deadband_hi_mV": vv.deadband_hi_mV,
@@ -199,6 +212,26 @@ def _ratio(imp: dict, noise: dict) -> float:
     return max(imp[ch] / noise[ch] for ch in NOISE_CHANNELS)
 
 
+def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float, seed: int, sign: float,
+          target: float, noise: dict) -> tuple[float, dict]:
+    """The slot value whose imprint is ``target`` x noise (within the family's plausible range), and its imprint."""
+    aug = np.zeros(N_AUG)
+    ref = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
+    val = fam.trial * (sign if fam.signed else 1.0)
+    for _ in range(3):  # secant on the (nearly linear) imprint: two or three runs suffice
+        aug[slot] = val
+        r = _ratio(_imprint(true_bench, op, duration_s, seed, aug, ref), noise)
+        if r <= 0 or not math.isfinite(r):
+            break
+        new = float(np.clip(abs(val) * target / r, fam.lo, fam.hi)) * np.sign(val)
+        if abs(new / val - 1.0) < 0.03:
+            val = new
+            break
+        val = new
+    aug[slot] = val
+    return val, _imprint(true_bench, op, duration_s, seed, aug, ref)
+
+
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
                size_rel_noise: float | None = None, logger_input_noise: bool = True) -> Synth:
     """One synthetic recording with ``effect`` (a FAMILIES name or 'none') planted, and its truth.
@@ -214,10 +247,7 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
         raise KitError("duration must be 5-3600 s", field="--duration", value=duration_s)
     rng = np.random.default_rng([seed, 6])
     op = _operating(rng, duration_s, bench)
-    true_bench, perturbed = _true_bench(rng, op, bench)
-    if not logger_input_noise:
-        true_bench = replace(true_bench, noise=replace(true_bench.noise, flow_rms_Lmin=0.0,
-                                                       valve_readback_rms_mV=0.0))
+    true_bench, perturbed = _true_bench(rng, op, bench, logger_input_noise)
     target = float(rng.uniform(*CONCEAL_RANGE))
     if size_rel_noise is not None:
         target = float(size_rel_noise)
@@ -231,20 +261,16 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
     if effect != "none":
         fam = FAMILIES[effect]
         slot = CHANNEL_SLOTS[effect][gain_channel] if effect in CHANNEL_SLOTS else fam.slot
-        ref = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
-        val = fam.trial * (sign if fam.signed else 1.0)
-        for _ in range(3):  # secant on the (nearly linear) imprint: two or three runs suffice
-            aug[slot] = val
-            r = _ratio(_imprint(true_bench, op, duration_s, seed, aug, ref), noise)
-            if r <= 0 or not math.isfinite(r):
+        for redraw in range(MAX_REDRAWS + 1):
+            if redraw:  # its own stream: a recording sized on the first draw is as it always was
+                rng_op = np.random.default_rng([seed, 6, redraw])
+                op = _operating(rng_op, duration_s, bench)
+                true_bench, perturbed = _true_bench(rng_op, op, bench, logger_input_noise)
+            val, imp = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise)
+            if target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR:
                 break
-            new = float(np.clip(abs(val) * target / r, fam.lo, fam.hi)) * np.sign(val)
-            if abs(new / val - 1.0) < 0.03:
-                val = new
-                break
-            val = new
+        truth.update(operating=op, perturbed=perturbed, operating_redraws=redraw)
         aug[slot] = val
-        imp = _imprint(true_bench, op, duration_s, seed, aug, ref)
         params = {fam.param: float(val)}
         if effect == "sensor_gain_offset":
             params = {"channel": gain_channel, "gain": float(val), "offset": 0.0}

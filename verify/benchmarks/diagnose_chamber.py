@@ -106,8 +106,36 @@ def case_row(r: dict) -> dict:
     ok = r["named"] == eff
     return {"effect": eff, "seed": r["seed"], "named": r["named"], "effects": r.get("effects"), "correct": ok,
             "size_rel_noise": r["truth"]["size_rel_noise"], "seconds": round(r["timing_s"], 1),
+            "duration_s": r["truth"]["duration_s"], "operating_redraws": r["truth"].get("operating_redraws", 0),
             "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
                          if ok and eff != "none" else None)}
+
+
+ROW_KEYS = ("effect", "seed", "named", "correct", "size_rel_noise", "param_ok")
+
+
+def read_log(path: str | Path) -> list[dict]:
+    """The rows of a case log (one JSON object per line); a bad line is an error naming file and line."""
+    import json
+
+    from ref.errors import KitError
+
+    rows = []
+    with open(path) as fh:
+        for i, line in enumerate(fh, 1):
+            if not line.strip():
+                continue
+            try:
+                row = json.loads(line)
+            except json.JSONDecodeError as exc:
+                raise KitError(f"not a JSON line: {exc.msg}", file=str(path), row=i,
+                               value=line.strip()[:60]) from exc
+            missing = [k for k in ROW_KEYS if not isinstance(row, dict) or k not in row]
+            if missing:
+                raise KitError(f"missing from the case row (a row needs {', '.join(ROW_KEYS)})", file=str(path),
+                               row=i, field=missing[0])
+            rows.append(row)
+    return rows
 
 
 def score(rows: list[dict]) -> dict:
@@ -133,7 +161,9 @@ def score(rows: list[dict]) -> dict:
 
 def family_benchmark(quick: bool) -> dict:
     """Every case diagnosed and scored. COMPLIANCE_CHAMBER_LOG names a file that gets one JSON line per
-    case as it finishes (``python -m verify.benchmarks.diagnose_chamber --score FILE`` scores it)."""
+    case as it finishes (``python -m verify.benchmarks.diagnose_chamber --score FILE`` scores it). A run
+    given an existing log resumes it: a case already logged at the same duration is scored from its row,
+    not run again (the log must come from the same code; delete it to start afresh)."""
     import json
     import os
     import sys
@@ -143,7 +173,11 @@ def family_benchmark(quick: bool) -> dict:
 
     n_fam, n_none, dur = _setup(quick)
     log = os.environ.get("COMPLIANCE_CHAMBER_LOG")
-    rows = []
+    cases = benchmark_cases(n_fam, n_none)
+    logged = {(r["effect"], r["seed"]): r for r in (read_log(log) if log and os.path.exists(log) else [])
+              if r.get("duration_s") == dur}
+    rows = [logged[c] for c in cases if c in logged]
+    resumed = len(rows)
 
     def progress(r: dict) -> None:
         rows.append(case_row(r))
@@ -153,8 +187,9 @@ def family_benchmark(quick: bool) -> dict:
             with open(log, "a") as fh:  # appended whole lines: a stopped run leaves whole cases
                 fh.write(json.dumps(rows[-1]) + "\n")
 
-    run_cases(benchmark_cases(n_fam, n_none), dur, progress=progress)
+    run_cases([c for c in cases if c not in logged], dur, progress=progress)
     out = score(rows)
+    out["chamber_cases_resumed"] = resumed
     out["chamber_benchmark_setup"] = f"{n_fam} per family x {len(FAMILIES)} families + {n_none} none, {dur:g} s each"
     return out
 
@@ -174,9 +209,13 @@ if __name__ == "__main__":
     import json
     import sys
 
+    from ref.errors import KitError
+
     if "--score" in sys.argv:
-        with open(sys.argv[sys.argv.index("--score") + 1]) as fh:
-            res = score([json.loads(line) for line in fh if line.strip()])
+        try:
+            res = score(read_log(sys.argv[sys.argv.index("--score") + 1]))
+        except (KitError, OSError) as exc:
+            sys.exit(f"error: {exc}")
         res.pop("chamber_cases")
     else:
         res = time_60s(True) if "--time-only" in sys.argv else run("--quick" in sys.argv)
