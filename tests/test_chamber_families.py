@@ -298,3 +298,63 @@ def test_benchmark_score_counts_a_stopped_run():
     assert s["chamber_cases_run"] == {"effect": 3, "none": 1}
     assert [c["n"] for c in s["chamber_detection_curve"]] == [1, 1, 1, 0]
     assert score([])["chamber_family_accuracy"] is None
+
+
+def _row(eff: str, seed: int, dur: float = 20.0) -> dict:
+    return {"effect": eff, "seed": seed, "named": eff, "effects": [eff], "correct": True, "size_rel_noise": 0.5,
+            "seconds": 1.0, "duration_s": dur, "param_ok": None}
+
+
+def test_benchmark_resumes_its_log_and_reruns_only_what_it_lacks(tmp_path, monkeypatch):
+    import json
+
+    import verify.benchmarks.diagnose_chamber as bench
+    import verify.diagnose.bench_cases as bench_cases
+
+    cases = bench.benchmark_cases(1, 1)
+    log = tmp_path / "log.jsonl"
+    # every case logged but the last; the first logged at another duration, so it is not this run's
+    rows = [_row(e, s) for e, s in cases[:-1]]
+    rows[0]["duration_s"] = 60.0
+    log.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    ran = []
+
+    def fake_run_cases(todo, dur, progress=None):
+        ran.extend(todo)
+        for eff, seed in todo:
+            progress({"effect": eff, "seed": seed, "named": "none", "effects": [], "parameters": {"final": {}},
+                      "timing_s": 1.0, "truth": {"size_rel_noise": 0.4, "duration_s": dur, "parameters": {}}})
+
+    monkeypatch.setattr(bench_cases, "run_cases", fake_run_cases)
+    monkeypatch.setenv("COMPLIANCE_CHAMBER_SAMPLE", "1,1,20")
+    monkeypatch.setenv("COMPLIANCE_CHAMBER_LOG", str(log))
+    out = bench.family_benchmark(False)
+    assert ran == [cases[0], cases[-1]]
+    assert out["chamber_cases_resumed"] == len(cases) - 2
+    assert sum(out["chamber_cases_run"].values()) == len(cases)
+    assert len(bench.read_log(log)) == len(cases) + 1  # the two new rows appended, nothing rewritten
+
+
+@pytest.mark.parametrize("line,where", [('{"effect": "air_leak"', "row 2"), ('{"effect": "air_leak"}', "'seed'")])
+def test_benchmark_log_with_a_bad_line_names_file_and_line(tmp_path, line, where):
+    import json
+
+    from ref.errors import KitError
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    log = tmp_path / "log.jsonl"
+    log.write_text(json.dumps(_row("air_leak", 1)) + "\n" + line + "\n")
+    with pytest.raises(KitError) as e:
+        read_log(log)
+    assert str(log) in str(e.value) and where in str(e.value)
+
+
+def test_benchmark_score_adds_a_footprint_curve_only_for_rows_that_have_one():
+    from verify.benchmarks.diagnose_chamber import score
+
+    rows = [_row("air_leak", 1), _row("orifice_law", 2), _row("orifice_law", 3)]
+    rows[1].update(correct=False, named="none", footprint_rel_noise=0.02)
+    rows[2].update(correct=True, footprint_rel_noise=0.3)
+    curve = score(rows)["chamber_detection_curve_footprint"]
+    assert [(c["n"], c["accuracy"]) for c in curve] == [(1, 0.0), (0, None), (0, None), (1, 1.0)]
+    assert "chamber_detection_curve_footprint" not in score(rows[:1])

@@ -90,3 +90,19 @@ def test_without_logger_input_noise_only_the_inputs_change():
     assert 1.8 < np.std(du) < 2.2 and abs(np.mean(du)) < 0.2  # the read-back's 2 mV rms
     dq = noisy.recording["q_in_Lmin"].to_numpy() - clean.recording["q_in_Lmin"].to_numpy()
     assert 0.15 < np.std(dq) < 0.25  # the flowmeter's 0.2 L/min rms, only in the noisy one
+
+
+def test_an_operating_point_that_cannot_carry_the_effect_is_redrawn(monkeypatch):
+    # supply_droop's imprint scales with the supply opening: on this seed's first operating point the
+    # valve barely opens to supply, and even the largest plausible droop imprints a few % of its size.
+    import verify.synth as synth
+
+    s = synthesize("supply_droop", 3201, 20.0)
+    t = s.truth
+    assert t["operating_redraws"] >= 1
+    assert t["target_size_rel_noise"] / 2 <= t["size_rel_noise"] <= 2 * t["target_size_rel_noise"]
+    assert s.sidecar["pump"]["rate_bpm"] == t["operating"]["pump_rate_bpm"]  # the sidecar has the redrawn point
+    monkeypatch.setattr(synth, "MAX_REDRAWS", 0)
+    first = synthesize("supply_droop", 3201, 20.0).truth
+    assert first["operating_redraws"] == 0 and first["size_rel_noise"] < first["target_size_rel_noise"] / 2
+    assert first["operating"] != t["operating"]

@@ -166,9 +166,8 @@ def _operating(rng: np.random.Generator, duration_s: float, bench: Bench = BENCH
             "orifice_setting_in2": float(area_in2), "p_mean_target_mmHg": p_mean_Pa / PA_PER_MMHG}
 
 
-def _true_bench(rng: np.random.Generator, op: dict, bench: Bench,
-                logger_input_noise: bool = True) -> tuple[Bench, dict]:
-    f = {k: float(1.0 + rng.uniform(-u, u)) for k, u in PERTURB.items()}
+def bench_with_factors(bench: Bench, op: dict, f: dict) -> Bench:
+    """``bench`` at the operating point ``op`` with its (estimate) parameters scaled by ``f`` (PERTURB's keys)."""
     mb = replace(bench.membrane, spring_lbf_per_in=bench.membrane.spring_lbf_per_in * f["spring_lbf_per_in"])
     air = replace(bench.air, v_air0_mL=bench.air.v_air0_mL * f["v_air0_mL"])
     vv = replace(bench.valve, deadband_lo_mV=bench.valve.deadband_lo_mV * f["deadband_lo_mV"],
@@ -179,9 +178,16 @@ def _true_bench(rng: np.random.Generator, op: dict, bench: Bench,
     lp = replace(bench.loop, pump_rate_bpm=op["pump_rate_bpm"], stroke_volume_mL=op["stroke_volume_mL"],
                  systole_fraction=op["systole_fraction"],
                  orifice_area_in2=op["orifice_setting_in2"] * f["orifice_area_in2"])
-    true = replace(bench, membrane=mb, air=air, valve=vv, loop=lp)
+    return replace(bench, membrane=mb, air=air, valve=vv, loop=lp)
+
+
+def _true_bench(rng: np.random.Generator, op: dict, bench: Bench,
+                logger_input_noise: bool = True) -> tuple[Bench, dict]:
+    f = {k: float(1.0 + rng.uniform(-u, u)) for k, u in PERTURB.items()}
+    true = bench_with_factors(bench, op, f)
     if not logger_input_noise:
         true = replace(true, noise=replace(true.noise, flow_rms_Lmin=0.0, valve_readback_rms_mV=0.0))
+    mb, air, vv, lp = true.membrane, true.air, true.valve, true.loop
     values = {"spring_lbf_per_in": mb.spring_lbf_per_in, "v_air0_mL": air.v_air0_mL,
               "sonic_conductance_m3_per_s_Pa": vv.sonic_conductance_m3_per_s_Pa,
               "deadband_lo_mV": vv.deadband_lo_mV, "deadband_hi_mV": vv.deadband_hi_mV,

@@ -21,6 +21,7 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -143,20 +144,31 @@ def score(rows: list[dict]) -> dict:
     eff_rows = [r for r in rows if r["effect"] != "none"]
     none_rows = [r for r in rows if r["effect"] == "none"]
     named_ok = [r for r in eff_rows if r["correct"]]
-    bins = [0.0, 0.4, 0.55, 0.7, 10.0]
-    curve = []
-    for lo, hi in zip(bins[:-1], bins[1:]):
-        sel = [r for r in eff_rows if lo <= r["size_rel_noise"] < hi]
-        curve.append({"size_rel_noise": [lo, hi], "n": len(sel),
-                      "accuracy": float(np.mean([r["correct"] for r in sel])) if sel else None})
     mean = (lambda xs: float(np.mean(xs)) if xs else None)
-    return {
+    out = {
         "chamber_family_accuracy": mean([r["correct"] for r in eff_rows]),
         "chamber_none_accuracy": mean([r["correct"] for r in none_rows]),
         "chamber_param_within_20pct": mean([bool(r["param_ok"]) for r in named_ok]),
-        "chamber_detection_curve": curve, "chamber_cases": rows,
+        "chamber_detection_curve": _curve(eff_rows, "size_rel_noise", SIZE_BINS), "chamber_cases": rows,
         "chamber_cases_run": {"effect": len(eff_rows), "none": len(none_rows)},
     }
+    with_fp = [r for r in eff_rows if r.get("footprint_rel_noise") is not None]
+    if with_fp:  # rows from verify.synth_footprint: accuracy against what a recalibration leaves of the effect
+        out["chamber_detection_curve_footprint"] = _curve(with_fp, "footprint_rel_noise", FOOTPRINT_BINS)
+    return out
+
+
+SIZE_BINS = (0.0, 0.4, 0.55, 0.7, 10.0)  # imprint / noise (the synth draws 0.3-0.7)
+FOOTPRINT_BINS = (0.0, 0.05, 0.1, 0.2, 10.0)  # footprint / noise
+
+
+def _curve(rows: list[dict], key: str, bins: Sequence[float]) -> list[dict]:
+    curve = []
+    for lo, hi in zip(bins[:-1], bins[1:]):
+        sel = [r for r in rows if lo <= r[key] < hi]
+        curve.append({key: [lo, hi], "n": len(sel),
+                      "accuracy": float(np.mean([r["correct"] for r in sel])) if sel else None})
+    return curve
 
 
 def family_benchmark(quick: bool) -> dict:

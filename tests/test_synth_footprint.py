@@ -1,0 +1,29 @@
+"""verify.synth_footprint: what a refit of the (estimate) parameters leaves of a planted effect."""
+
+from __future__ import annotations
+
+import pytest
+
+from verify.synth_footprint import footprint
+
+
+@pytest.mark.parametrize("eff,absorbed", [
+    # at one mean flow a laminar part of the orifice law is another orifice area, to first order
+    ("orifice_law", True),
+    # a polytropic index stiffens the air as a smaller air volume does
+    ("gas_polytropic", True),
+    # no (estimate) parameter puts a pressure proportional to the inflow at the fluid tap
+    ("series_resistance", False),
+    # compliance on the fluid side: the air-side parameters cannot store fluid
+    ("trapped_air", False),
+])
+def test_the_footprint_is_what_a_recalibration_leaves(eff, absorbed):
+    fp = footprint(eff, 11, 12.0)
+    ratio = fp["footprint_rel_noise"] / fp["size_rel_noise"]
+    assert 0.0 <= ratio <= 1.05  # the refit starts at the truth, so it only takes away
+    assert (ratio < 0.15) if absorbed else (ratio > 0.4), ratio
+    assert set(fp["refit_factors"]) == set(fp["true_factors"])
+
+
+def test_no_effect_has_no_footprint():
+    assert footprint("none", 11, 6.0)["footprint_rel_noise"] == 0.0

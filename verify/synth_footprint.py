@@ -1,0 +1,123 @@
+"""What a recalibration cannot absorb of a planted effect: its *footprint* (issue 6's benchmark analysis).
+
+The synth sizes an effect by its *imprint*: the difference of two noiseless
+closed-loop runs with and without it, at the same (perturbed) parameters. A
+diagnosis never sees those parameters: it calibrates the bench's *(estimate)*
+parameters first, and whatever part of the imprint a change of them mimics is
+gone before any family is tried (a polytropic index looks like a smaller air
+volume, a laminar orifice part like another orifice area). The footprint is what
+is left: the noiseless closed loop with the effect against the noiseless closed
+loop without it, the seven (estimate) parameters of ``verify.synth.PERTURB``
+refitted (within twice their uncertainty) by this module's own least squares on
+p_fluid, p_air, w and the valve command u, each relative to its noise (u: the
+read-back's). ``footprint_rel_noise`` is the largest rms over p_fluid, p_air, w,
+as ``size_rel_noise`` is for the imprint; u's is reported beside it.
+
+CHOICE: closed loop, not a replay on the logged commands as the diagnosis does:
+an open-loop replay of a whole record drifts (an air leak integrates to hundreds
+of noise rms), and the diagnosis's way round that, one shooting window per beat,
+is its own machinery. Own machinery: ``ref.closed_loop`` at the synth's RK4 steps,
+scipy's least squares on relative factors. Never: import ``verify.diagnose``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ref.bench_params import BENCH, Bench
+from ref.plant_params import N_AUG
+
+CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm", "u_valve_mV")  # u: the diagnosis's input, so evidence too
+FIT_STEP = 4  # every 4th logger sample (128 Hz) in the fit: the effects here are slower than 30 Hz
+FIT_NFEV = 20  # trust-region steps (each with 7 more runs for the Jacobian); the fits settle in 5-15
+
+
+def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH) -> dict:
+    """The footprint of ``synthesize(effect, seed, duration_s)``'s planted effect after a refit of the
+    (estimate) parameters: per channel rms (recording units), the largest relative to noise, the imprint's
+    size beside it, and the refitted factors with the true ones."""
+    from scipy.optimize import least_squares
+
+    from ref.closed_loop import run_closed_loop
+    from ref.host_commands import CMD_SET_LINEAR
+    from verify import synth
+
+    t = synth.synthesize(effect, seed, duration_s, bench).truth
+    if effect == "none":
+        return {"footprint_rel_noise": 0.0, "footprint_rms": {}, "size_rel_noise": 0.0}
+    aug = np.zeros(N_AUG)
+    aug[t["slot"]] = next(v for k, v in t["parameters"].items() if k not in ("channel", "offset"))
+    op = t["operating"]
+    keys = list(synth.PERTURB)
+    f_true = np.array([t["perturbed"]["factors"][k] for k in keys])
+    settle = synth.SETTLE_S
+    ev = [(c["t_s"] + settle, CMD_SET_LINEAR, c["slope_mL_per_mmHg"], c["intercept_mL"], 0.0)
+          for c in op["setpoint_changes"]]
+    curve = (op["slope_mL_per_mmHg"], op["intercept_mL"])
+    # the synth's noiseless run with its settling pre-roll kept, so every tick's command is known
+    run = dict(initial_curve=curve, n_sub=synth.SYNTH_N_SUB, noise=False)
+    eff = run_closed_loop(duration_s + settle, ev, bench=synth.bench_with_factors(bench, op, dict(zip(keys, f_true))),
+                          aug=aug, **run)
+    keep = np.flatnonzero(eff.log_t >= settle)[::FIT_STEP]
+    scale = dict(synth._noise_rms(bench), u_valve_mV=bench.noise.valve_readback_rms_mV)
+
+    def channels(lo) -> np.ndarray:
+        return np.concatenate([lo[ch].to_numpy()[keep] / scale[ch] for ch in CHANNELS])
+
+    target = channels(eff.logger)
+
+    def resid(f: np.ndarray) -> np.ndarray:
+        b = synth.bench_with_factors(bench, op, dict(zip(keys, f)))
+        return channels(run_closed_loop(duration_s + settle, ev, bench=b, **run).logger) - target
+
+    r0 = resid(f_true)  # the imprint itself, before any refit
+    lo_b = np.array([1.0 - 2.0 * u for u in synth.PERTURB.values()])
+    hi_b = np.array([1.0 + 2.0 * u for u in synth.PERTURB.values()])
+    sol = least_squares(resid, f_true, bounds=(lo_b, hi_b), diff_step=1e-3, x_scale=0.05, max_nfev=FIT_NFEV)
+    res = sol.fun.reshape(len(CHANNELS), -1)
+    rel = {ch: float(np.sqrt(np.mean(res[i] ** 2))) for i, ch in enumerate(CHANNELS)}
+    rel0 = r0.reshape(len(CHANNELS), -1)
+    return {"footprint_rel_noise": max(rel[ch] for ch in synth.NOISE_CHANNELS),
+            "footprint_rel_noise_by_channel": rel,
+            "imprint_rel_noise_by_channel": {ch: float(np.sqrt(np.mean(rel0[i] ** 2))) for i, ch in enumerate(CHANNELS)},
+            "size_rel_noise": t["size_rel_noise"],
+            "refit_factors": dict(zip(keys, map(float, sol.x))), "true_factors": dict(zip(keys, map(float, f_true)))}
+
+
+def _row_footprint(row: dict) -> dict:
+    fp = footprint(row["effect"], int(row["seed"]), float(row["duration_s"]))
+    return dict(row, footprint_rel_noise=fp["footprint_rel_noise"],
+                footprint_u_rel_noise=fp.get("footprint_rel_noise_by_channel", {}).get("u_valve_mV", 0.0))
+
+
+def add_footprints(log: str, out: str, workers: int = 1) -> list[dict]:
+    """Every row of a chamber benchmark log (``verify.benchmarks.diagnose_chamber.read_log``) with its
+    case's footprint added, written to ``out`` (atomically) in the log's order."""
+    import json
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ref.atomic import write_text
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    rows = read_log(log)
+    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+        done = list(pool.map(_row_footprint, rows))
+    write_text(out, "".join(json.dumps(r) + "\n" for r in done))
+    return done
+
+
+if __name__ == "__main__":
+    import argparse
+    import sys
+
+    from ref.errors import KitError
+
+    ap = argparse.ArgumentParser(description="add each case's footprint to a chamber benchmark log")
+    ap.add_argument("log")
+    ap.add_argument("out")
+    ap.add_argument("--workers", type=int, default=1)
+    a = ap.parse_args()
+    try:
+        add_footprints(a.log, a.out, a.workers)
+    except (KitError, OSError) as exc:
+        sys.exit(f"error: {exc}")
