@@ -222,6 +222,10 @@ def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_test
     monkeypatch.setattr(Engine, "compare", twin_fails)
     d = Engine(NOM, NOM.prepare(rec), families=fams).run()
     assert d.effect == "series_resistance" and not d.aliases
+    # the ranking still shows the held-out tie, marked as no alternative
+    from verify.diagnose.report_page import fragment
+
+    assert "(held-out ties: membrane_nonlinear_elasticity, not significant)" in fragment(d, "")
 
     def twin_bic_higher(self, base, cand, basis=None):
         out = real(self, base, cand, basis)

@@ -152,6 +152,12 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
                          + ("(profiled) " if u.get("profiled") else "") + f"{u['chi2_per_bin']:.1f} (threshold {u['threshold']:.2f}); beat phases with |z| &gt; 3: "
                          f"{html.escape(iv)}.</p>")
     rows = []
+    passing = {r["key"] for r in d["ranking"] if r.get("significant")}
+
+    def ties(r: dict) -> str:  # held-out ties; only those that pass the naming tests can share a verdict
+        return (" (held-out ties: " + ", ".join(k if k in passing else f"{k}, not significant" for k in r["aliases"])
+                + ")") if r["aliases"] else ""
+
     for r in d["ranking"]:
         if not r.get("applicable", True):
             rows.append([r["family"]] + [""] * (7 if profiled else 6) + ["not applicable: " + r["note"]])
@@ -161,8 +167,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
         if profiled:
             row.append(f"{r['heldout_improvement_unprofiled_pct']:.2f} %")
         rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f} %", r["delta_aic"], r["delta_bic"],
-                           "yes" if r["significant"] else "no", pv + (f" (ties: {', '.join(r['aliases'])})"
-                                                                      if r["aliases"] else "")])
+                           "yes" if r["significant"] else "no", pv + ties(r)])
     head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
     head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(
