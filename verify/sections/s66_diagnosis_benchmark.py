@@ -1,0 +1,79 @@
+"""Report section: how well the chamber diagnosis does, from the committed benchmark run.
+
+The benchmark (85 synthetic recordings, about 2 hours on 2 cores) is not run by the
+report: this section scores the committed case log ``data/benchmarks/chamber.jsonl``
+(with ``verify.benchmarks.diagnose_chamber.score``) and says which commit and setup
+it came from (``chamber.json`` beside it). Never: run the benchmark here, or word a
+result the rows do not give.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from pathlib import Path
+
+ORDER = 66
+TITLE = "Diagnosis: the chamber benchmark (committed run)"
+RESULTS = Path(__file__).resolve().parents[2] / "data" / "benchmarks"
+GOALS = {"chamber_family_accuracy": 0.90, "chamber_none_accuracy": 0.90, "chamber_param_within_20pct": 0.80}
+
+
+def _curve_figure(curves: dict):
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.0), squeeze=False)
+    for ax, (label, curve) in zip(axes[0], curves.items()):
+        key = next(k for k in curve[0] if k not in ("n", "accuracy"))
+        xs = [f"{lo:g}-{hi:g}" if hi < 10 else f">= {lo:g}" for lo, hi in (c[key] for c in curve)]
+        acc = [c["accuracy"] if c["accuracy"] is not None else 0.0 for c in curve]
+        ax.bar(xs, acc, color="#4a7bb7")
+        for i, c in enumerate(curve):
+            ax.text(i, acc[i] + 0.02, f"n={c['n']}", ha="center", fontsize=8)
+        ax.axhline(GOALS["chamber_family_accuracy"], color="k", lw=0.8, ls="--")
+        ax.set_ylim(0, 1.1)
+        ax.set_xlabel(label)
+        ax.set_ylabel("right family named first")
+    fig.tight_layout()
+    return fig
+
+
+def build(ctx) -> str:
+    from verify.benchmarks.diagnose_chamber import read_log, score
+    from verify.report import table_html
+
+    log, meta_path = RESULTS / "chamber.jsonl", RESULTS / "chamber.json"
+    if not log.exists() or not meta_path.exists():
+        return f"<p class='fail'>No committed benchmark run in {html.escape(str(RESULTS))}; nothing to show.</p>"
+    rows = read_log(log)
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    s = score(rows)
+    summary = []
+    for key, goal in GOALS.items():
+        v = s[key]
+        summary.append({"key": key, "measured": "-" if v is None else f"{v:.3f}", "goal": f">= {goal:.2f}",
+                        "met": "-" if v is None else ("yes" if v >= goal else "no")})
+    fam_rows = {}
+    for r in rows:
+        if r["effect"] == "none":
+            continue
+        f = fam_rows.setdefault(r["effect"], {"family": r["effect"], "right": 0, "cases": 0, "missed as": []})
+        f["cases"] += 1
+        f["right"] += bool(r["correct"])
+        if not r["correct"]:
+            f["missed as"].append(r["named"])
+    table = [{"family": f["family"], "named first": f"{f['right']}/{f['cases']}",
+              "the misses were answered": ", ".join(f["missed as"]) or "-"} for f in fam_rows.values()]
+    none = [r for r in rows if r["effect"] == "none"]
+    curves = {"imprint / noise (the synth's size)": s["chamber_detection_curve"]}
+    if "chamber_detection_curve_footprint" in s:
+        curves["footprint / noise (left after recalibration)"] = s["chamber_detection_curve_footprint"]
+    fig = ctx.figure(_curve_figure(curves), "diag_chamber_benchmark", "Chamber benchmark: detection curves")
+    intro = (f"<p>{html.escape(meta['setup'])}: {len(rows)} cases, run on commit "
+             f"{html.escape(meta['commit'])} ({html.escape(meta['date'])}, {html.escape(meta['machine'])}). "
+             f"{html.escape(meta.get('note', ''))}</p>")
+    nones = (f"<p>Recordings without an effect answered <code>none</code>: "
+             f"{sum(r['correct'] for r in none)}/{len(none)}"
+             + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
+                if any(not r["correct"] for r in none) else "") + ".</p>")
+    return intro + table_html(summary) + table_html(table) + nones + fig
