@@ -26,4 +26,5 @@ def test_the_footprint_is_what_a_recalibration_leaves(eff, absorbed):
 
 
 def test_no_effect_has_no_footprint():
-    assert footprint("none", 11, 6.0)["footprint_rel_noise"] == 0.0
+    fp = footprint("none", 11, 6.0)
+    assert fp["footprint_rel_noise"] == 0.0 and set(fp["footprint_rel_noise_by_channel"]) >= {"u_valve_mV"}

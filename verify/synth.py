@@ -50,7 +50,7 @@ CONCEAL_RANGE = (0.3, 0.7)  # imprint rms / sensor noise rms, drawn per recordin
 # CHOICE: an operating point where the effect cannot be sized within a factor 2 of its drawn size inside its
 # plausible range is redrawn (own seeded stream, at most MAX_REDRAWS times): e.g. supply_droop, whose imprint
 # scales with the supply opening, left 0.005 x noise at 0.6 on a record whose valve barely opens to supply
-# (a record that tests nothing), and 1.3 x noise at 0.005 on one where the valve saturates (not concealed).
+# (a record that tests nothing), and 1.3 x noise at 0.005 on another operating point (not concealed).
 # The truth says how many redraws it took (``operating_redraws``).
 REDRAW_FACTOR = 2.0
 MAX_REDRAWS = 8

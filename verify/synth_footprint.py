@@ -29,13 +29,13 @@ from ref.plant_params import N_AUG
 
 CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm", "u_valve_mV")  # u: the diagnosis's input, so evidence too
 FIT_STEP = 4  # every 4th logger sample (128 Hz) in the fit: the effects here are slower than 30 Hz
-FIT_NFEV = 20  # trust-region steps (each with 7 more runs for the Jacobian); the fits settle in 5-15
+FIT_NFEV = 20  # trust-region steps at most (each with 7 more runs for the Jacobian)
 
 
 def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH) -> dict:
     """The footprint of ``synthesize(effect, seed, duration_s)``'s planted effect after a refit of the
-    (estimate) parameters: per channel rms (recording units), the largest relative to noise, the imprint's
-    size beside it, and the refitted factors with the true ones."""
+    (estimate) parameters: its rms per channel relative to noise (and the largest over p_fluid, p_air, w),
+    the imprint's beside it, and the refitted factors with the true ones."""
     from scipy.optimize import least_squares
 
     from ref.closed_loop import run_closed_loop
@@ -44,7 +44,10 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
 
     t = synth.synthesize(effect, seed, duration_s, bench).truth
     if effect == "none":
-        return {"footprint_rel_noise": 0.0, "footprint_rms": {}, "size_rel_noise": 0.0}
+        zero = {ch: 0.0 for ch in CHANNELS}
+        return {"footprint_rel_noise": 0.0, "footprint_rel_noise_by_channel": zero,
+                "imprint_rel_noise_by_channel": dict(zero), "size_rel_noise": 0.0, "refit_factors": {},
+                "true_factors": {}}
     aug = np.zeros(N_AUG)
     aug[t["slot"]] = next(v for k, v in t["parameters"].items() if k not in ("channel", "offset"))
     op = t["operating"]
@@ -87,7 +90,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
 def _row_footprint(row: dict) -> dict:
     fp = footprint(row["effect"], int(row["seed"]), float(row["duration_s"]))
     return dict(row, footprint_rel_noise=fp["footprint_rel_noise"],
-                footprint_u_rel_noise=fp.get("footprint_rel_noise_by_channel", {}).get("u_valve_mV", 0.0))
+                footprint_u_rel_noise=fp["footprint_rel_noise_by_channel"]["u_valve_mV"])
 
 
 def add_footprints(log: str, out: str, workers: int = 1) -> list[dict]:
