@@ -32,8 +32,9 @@ FIT_STEP = 4  # every 4th logger sample (128 Hz) in the fit: the effects here ar
 FIT_NFEV = 20  # trust-region steps at most (each with 7 more runs for the Jacobian)
 
 
-def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH) -> dict:
-    """The footprint of ``synthesize(effect, seed, duration_s)``'s planted effect after a refit of the
+def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
+              size_rel_noise: float | None = None) -> dict:
+    """The footprint of ``synthesize(effect, seed, duration_s, size_rel_noise=...)``'s planted effect after a refit of the
     (estimate) parameters: its rms per channel relative to noise (and the largest over p_fluid, p_air, w),
     the imprint's beside it, and the refitted factors with the true ones."""
     from scipy.optimize import least_squares
@@ -42,7 +43,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
     from ref.host_commands import CMD_SET_LINEAR
     from verify import synth
 
-    t = synth.synthesize(effect, seed, duration_s, bench).truth
+    t = synth.synthesize(effect, seed, duration_s, bench, size_rel_noise=size_rel_noise).truth
     if effect == "none":
         zero = {ch: 0.0 for ch in CHANNELS}
         return {"footprint_rel_noise": 0.0, "footprint_rel_noise_by_channel": zero,
