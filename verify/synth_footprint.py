@@ -16,7 +16,7 @@ as ``size_rel_noise`` is for the imprint; u's is reported beside it.
 CHOICE: closed loop, not a replay on the logged commands as the diagnosis does:
 an open-loop replay of a whole record drifts (an air leak integrates to hundreds
 of noise rms), and the diagnosis's way round that, one shooting window per beat,
-is its own machinery. Own machinery: ``ref.closed_loop`` at the synth's RK4 steps,
+is its own machinery. Own machinery: the synth's own closed-loop run (``verify.synth._run``),
 scipy's least squares on relative factors. Never: import ``verify.diagnose``.
 """
 
@@ -39,8 +39,6 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
     the imprint's beside it, and the refitted factors with the true ones."""
     from scipy.optimize import least_squares
 
-    from ref.closed_loop import run_closed_loop
-    from ref.host_commands import CMD_SET_LINEAR
     from verify import synth
 
     t = synth.synthesize(effect, seed, duration_s, bench, size_rel_noise=size_rel_noise).truth
@@ -54,15 +52,9 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
     op = t["operating"]
     keys = list(synth.PERTURB)
     f_true = np.array([t["perturbed"]["factors"][k] for k in keys])
-    settle = synth.SETTLE_S
-    ev = [(c["t_s"] + settle, CMD_SET_LINEAR, c["slope_mL_per_mmHg"], c["intercept_mL"], 0.0)
-          for c in op["setpoint_changes"]]
-    curve = (op["slope_mL_per_mmHg"], op["intercept_mL"])
-    # the synth's noiseless run with its settling pre-roll kept, so every tick's command is known
-    run = dict(initial_curve=curve, n_sub=synth.SYNTH_N_SUB, noise=False)
-    eff = run_closed_loop(duration_s + settle, ev, bench=synth.bench_with_factors(bench, op, dict(zip(keys, f_true))),
-                          aug=aug, **run)
-    keep = np.flatnonzero(eff.log_t >= settle)[::FIT_STEP]
+    eff = synth._run(synth.bench_with_factors(bench, op, dict(zip(keys, f_true))), op, duration_s, seed, aug,
+                     noise=False)
+    keep = slice(None, None, FIT_STEP)
     scale = dict(synth._noise_rms(bench), u_valve_mV=bench.noise.valve_readback_rms_mV)
 
     def channels(lo) -> np.ndarray:
@@ -72,7 +64,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
 
     def resid(f: np.ndarray) -> np.ndarray:
         b = synth.bench_with_factors(bench, op, dict(zip(keys, f)))
-        return channels(run_closed_loop(duration_s + settle, ev, bench=b, **run).logger) - target
+        return channels(synth._run(b, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger) - target
 
     r0 = resid(f_true)  # the imprint itself, before any refit
     lo_b = np.array([1.0 - 2.0 * u for u in synth.PERTURB.values()])
