@@ -363,3 +363,14 @@ def test_benchmark_score_adds_a_footprint_curve_only_for_rows_that_have_one():
     curve = score(rows)["chamber_detection_curve_footprint"]
     assert [(c["n"], c["accuracy"]) for c in curve] == [(1, 0.0), (0, None), (0, None), (1, 1.0)]
     assert "chamber_detection_curve_footprint" not in score(rows[:1])
+
+
+def test_benchmark_score_of_a_bad_log_exits_2_naming_the_file(tmp_path):
+    import subprocess
+    import sys
+
+    log = tmp_path / "log.jsonl"
+    log.write_text('{"effect": "air_leak"\n')
+    p = subprocess.run([sys.executable, "-m", "verify.benchmarks.diagnose_chamber", "--score", str(log)],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and str(log) in p.stderr and "row 1" in p.stderr and not p.stdout

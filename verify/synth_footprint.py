@@ -116,4 +116,5 @@ if __name__ == "__main__":
     try:
         add_footprints(a.log, a.out, a.workers)
     except (KitError, OSError) as exc:
-        sys.exit(f"error: {exc}")
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)  # bad input, as the compliance CLI exits

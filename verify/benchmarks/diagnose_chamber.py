@@ -227,7 +227,8 @@ if __name__ == "__main__":
         try:
             res = score(read_log(sys.argv[sys.argv.index("--score") + 1]))
         except (KitError, OSError) as exc:
-            sys.exit(f"error: {exc}")
+            print(f"error: {exc}", file=sys.stderr)
+            sys.exit(2)  # bad input, as the compliance CLI exits
         res.pop("chamber_cases")
     else:
         res = time_60s(True) if "--time-only" in sys.argv else run("--quick" in sys.argv)
