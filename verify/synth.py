@@ -55,6 +55,16 @@ CONCEAL_RANGE = (0.3, 0.7)  # imprint rms / sensor noise rms, drawn per recordin
 REDRAW_FACTOR = 2.0
 MAX_REDRAWS = 8
 NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
+# CHOICE (session 6): an effect the (estimate) parameters can mimic is gone after any calibration (a laminar
+# orifice part is another orifice area at one mean flow; session 5 measured orifice_law keeping 3-5 % of its
+# imprint, verify.synth_footprint). The same factor as the redraw: an effect whose *footprint* (what a refit
+# of the seven PERTURB factors leaves, linearised and bounded here, ``_Refit``) is below target / REDRAW_FACTOR is
+# enlarged until its footprint is target / REDRAW_FACTOR. Its imprint is then above the drawn size, but the
+# residual an engineer sees after calibrating is still below the noise: concealed by the calibration.
+# A record whose footprint already carries it is sized as before, bit for bit.
+FOOTPRINT_CHANNELS = NOISE_CHANNELS + ("u_valve_mV",)  # u: the diagnosis's input, so it is evidence too
+FOOTPRINT_STEP = 4  # every 4th logger sample (128 Hz): the refit directions are slower than 30 Hz
+FOOTPRINT_DF = 1e-4  # factor step of the refit's central-difference directions
 
 
 @dataclass(frozen=True)
@@ -218,11 +228,44 @@ def _ratio(imp: dict, noise: dict) -> float:
     return max(imp[ch] / noise[ch] for ch in NOISE_CHANNELS)
 
 
+class _Refit:
+    """What a refit of the (estimate) factors can mimic at one operating point, linearised: the central-difference
+    directions of the noiseless closed loop in the 7 PERTURB factors, on FOOTPRINT_CHANNELS relative to noise,
+    the factors bounded to 1 +- 2u as ``verify.synth_footprint`` bounds them. ``footprint(logger)`` is the rms per
+    measured channel (the largest) of what the best bounded move leaves of an imprint: 15 runs where the
+    nonlinear refit takes ~160. CHOICE: central differences at 1e-4; a forward step of 1e-3 straddles the
+    loop's non-smooth points (dead band, clamps) and gave directions off by up to 10x (gas_polytropic 802)."""
+
+    def __init__(self, bench: Bench, true_bench: Bench, op: dict, f: dict, duration_s: float, seed: int,
+                 ref: pd.DataFrame) -> None:
+        self.scale = dict(_noise_rms(bench), u_valve_mV=bench.noise.valve_readback_rms_mV)
+        self.ref = self._stack(ref)
+        cols = []
+        for k in PERTURB:
+            ends = [self._stack(_run(replace(bench_with_factors(bench, op, dict(f, **{k: f[k] + s * FOOTPRINT_DF})),
+                                             noise=true_bench.noise), op, duration_s, seed, np.zeros(N_AUG),
+                                     noise=False).logger) for s in (1.0, -1.0)]
+            cols.append((ends[0] - ends[1]).ravel() / (2.0 * FOOTPRINT_DF))
+        self.jac = np.stack(cols, axis=1)
+        self.bounds = (np.array([1.0 - 2.0 * u - f[k] for k, u in PERTURB.items()]),
+                       np.array([1.0 + 2.0 * u - f[k] for k, u in PERTURB.items()]))
+
+    def _stack(self, lo: pd.DataFrame) -> np.ndarray:
+        return np.stack([lo[ch].to_numpy()[::FOOTPRINT_STEP] / self.scale[ch] for ch in FOOTPRINT_CHANNELS])
+
+    def footprint(self, lo: pd.DataFrame) -> float:
+        from scipy.optimize import lsq_linear
+
+        r = (self._stack(lo) - self.ref).ravel()
+        move = lsq_linear(self.jac, r, bounds=self.bounds).x
+        left = (r - self.jac @ move).reshape(len(FOOTPRINT_CHANNELS), -1)
+        return float(max(np.sqrt(np.mean(left[i] ** 2)) for i in range(len(NOISE_CHANNELS))))
+
+
 def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float, seed: int, sign: float,
-          target: float, noise: dict) -> tuple[float, dict]:
+          target: float, noise: dict, ref: pd.DataFrame) -> tuple[float, dict]:
     """The slot value whose imprint is ``target`` x noise (within the family's plausible range), and its imprint."""
     aug = np.zeros(N_AUG)
-    ref = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
     val = fam.trial * (sign if fam.signed else 1.0)
     for _ in range(3):  # secant on the (nearly linear) imprint: two or three runs suffice
         aug[slot] = val
@@ -238,8 +281,41 @@ def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float
     return val, _imprint(true_bench, op, duration_s, seed, aug, ref)
 
 
+def _floor(fam: Family, slot: int, val: float, true_bench: Bench, op: dict, duration_s: float, seed: int,
+           goal: float, refit: _Refit) -> tuple[float, float]:
+    """``val`` enlarged (within the plausible range) until its linearised footprint is ``goal`` x noise (+-10 %),
+    if it is below that; the value and its footprint. The footprint grows faster than the slot value once
+    the refit's bounds bind, so the search is a power-law secant inside a bracket, not a one-sided secant."""
+    aug = np.zeros(N_AUG)
+
+    def fp_at(v: float) -> float:
+        aug[slot] = v
+        return refit.footprint(_run(true_bench, op, duration_s, seed, aug, noise=False).logger)
+
+    fp = fp_at(val)
+    if fp >= goal or fp <= 0 or not math.isfinite(fp):
+        return val, fp
+    lo, fp_lo, hi, fp_hi = abs(val), fp, None, None
+    mag = abs(val)
+    for _ in range(8):
+        if hi is None:
+            mag = min(lo * goal / fp_lo, fam.hi)  # linear first guess, as the imprint's secant
+        else:
+            power = math.log(fp_hi / fp_lo) / math.log(hi / lo)
+            mag = lo * (goal / fp_lo) ** (1.0 / max(power, 0.1))
+        fp = fp_at(mag * np.sign(val))
+        if 0.9 * goal <= fp <= 1.1 * goal or (fp < goal and mag >= fam.hi):
+            break
+        if fp < goal:
+            lo, fp_lo = mag, fp
+        else:
+            hi, fp_hi = mag, fp
+    return float(mag * np.sign(val)), fp
+
+
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
-               size_rel_noise: float | None = None, logger_input_noise: bool = True) -> Synth:
+               size_rel_noise: float | None = None, logger_input_noise: bool = True,
+               footprint_floor: bool = True) -> Synth:
     """One synthetic recording with ``effect`` (a FAMILIES name or 'none') planted, and its truth.
 
     ``size_rel_noise`` overrides the seeded concealed size (imprint rms / noise rms), e.g. for a
@@ -247,6 +323,8 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
     the logger-only noise on the diagnosis's inputs (flowmeter, valve read-back) and changes
     nothing else (the same seed gives the same plant, sensor noise and effect): an experiment on
     how much of the diagnosis's error floor those inputs cause (verify.diagnose.replay_floor).
+    ``footprint_floor=False`` sizes by the imprint alone, as before session 6 (no enlargement of an
+    effect the calibration absorbs): for measuring what a calibration absorbs.
     """
     check_effect(effect)
     if not (5.0 <= duration_s <= 3600.0):
@@ -272,10 +350,26 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                 rng_op = np.random.default_rng([seed, 6, redraw])
                 op = _operating(rng_op, duration_s, bench)
                 true_bench, perturbed = _true_bench(rng_op, op, bench, logger_input_noise)
-            val, imp = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise)
-            if target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR:
+            ref = _run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger
+            val, imp = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise, ref)
+            sized = target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR
+            fp, enlarged = None, False
+            if sized and footprint_floor:
+                refit = _Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
+                goal = target / REDRAW_FACTOR
+                new, fp = _floor(fam, slot, val, true_bench, op, duration_s, seed, goal, refit)
+                if new != val:
+                    enlarged = True
+                    val = new
+                    aug_e = np.zeros(N_AUG)
+                    aug_e[slot] = val
+                    imp = _imprint(true_bench, op, duration_s, seed, aug_e, ref)
+                sized = fp >= goal * 0.9
+            if sized:
                 break
         truth.update(operating=op, perturbed=perturbed, operating_redraws=redraw)
+        if fp is not None:
+            truth.update(footprint_rel_noise_linear=fp, footprint_enlarged=enlarged)
         aug[slot] = val
         params = {fam.param: float(val)}
         if effect == "sensor_gain_offset":

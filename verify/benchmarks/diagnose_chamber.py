@@ -108,6 +108,7 @@ def case_row(r: dict) -> dict:
     return {"effect": eff, "seed": r["seed"], "named": r["named"], "effects": r.get("effects"), "correct": ok,
             "size_rel_noise": r["truth"]["size_rel_noise"], "seconds": round(r["timing_s"], 1),
             "duration_s": r["truth"]["duration_s"], "operating_redraws": r["truth"].get("operating_redraws", 0),
+            "footprint_enlarged": bool(r["truth"].get("footprint_enlarged", False)),
             "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
                          if ok and eff != "none" else None)}
 
