@@ -37,15 +37,29 @@ def test_truth_is_beside_the_recording_and_not_in_it(tmp_path):
 
 def test_the_effect_is_below_the_noise_of_the_raw_recording():
     # Same seed: same operating point, parameters and noise; the difference of the two recordings is
-    # the effect's imprint, measured here independently of synth's own sizing runs.
+    # the effect's imprint, measured here independently of synth's own sizing runs. Trapped air is a
+    # family no (estimate) parameter mimics, so it is sized by its imprint (not enlarged).
     base = synthesize("none", 5, DUR)
-    eff = synthesize("air_leak", 5, DUR)
+    eff = synthesize("trapped_air", 5, DUR)
+    assert not eff.truth["footprint_enlarged"]
     noise = base.truth["noise_rms"]
     for ch in ("p_fluid_mmHg", "p_air_mmHg", "w_mm"):
         d = eff.recording[ch].to_numpy() - base.recording[ch].to_numpy()
         assert np.sqrt(np.mean(d ** 2)) < noise[ch], ch
-    d = eff.recording["p_air_mmHg"].to_numpy() - base.recording["p_air_mmHg"].to_numpy()
-    assert np.sqrt(np.mean(d ** 2)) > 0.02 * noise["p_air_mmHg"]  # but it is there
+    d = eff.recording["p_fluid_mmHg"].to_numpy() - base.recording["p_fluid_mmHg"].to_numpy()
+    assert np.sqrt(np.mean(d ** 2)) > 0.02 * noise["p_fluid_mmHg"]  # but it is there
+
+
+def test_an_absorbed_effect_is_enlarged_but_a_recalibration_leaves_it_below_the_noise():
+    # A 6 s air leak is mostly a bias the (estimate) parameters mimic: the synth enlarges it past the noise of
+    # the raw recording, and the full refit (verify.synth_footprint, not the synth's chord refit) leaves
+    # less than the noise of it, but not nothing.
+    from verify.synth_footprint import footprint
+
+    eff = synthesize("air_leak", 5, DUR)
+    assert eff.truth["footprint_enlarged"] and eff.truth["size_rel_noise"] > 1.0
+    fp = footprint("air_leak", 5, DUR)
+    assert 0.05 < fp["footprint_rel_noise"] < 1.0
 
 
 def test_unknown_effect_is_refused_with_the_valid_names(tmp_path, capsys):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from verify.synth import FAMILIES, REDRAW_FACTOR, synthesize
 from verify.synth_footprint import footprint
 
 
@@ -18,7 +19,7 @@ from verify.synth_footprint import footprint
     ("trapped_air", False),
 ])
 def test_the_footprint_is_what_a_recalibration_leaves(eff, absorbed):
-    fp = footprint(eff, 11, 12.0)
+    fp = footprint(eff, 11, 12.0, footprint_floor=False)  # sized by the imprint alone
     ratio = fp["footprint_rel_noise"] / fp["size_rel_noise"]
     assert 0.0 <= ratio <= 1.05  # the refit starts at the truth, so it only takes away
     assert (ratio < 0.15) if absorbed else (ratio > 0.4), ratio
@@ -28,3 +29,22 @@ def test_the_footprint_is_what_a_recalibration_leaves(eff, absorbed):
 def test_no_effect_has_no_footprint():
     fp = footprint("none", 11, 6.0)
     assert fp["footprint_rel_noise"] == 0.0 and set(fp["footprint_rel_noise_by_channel"]) >= {"u_valve_mV"}
+
+
+@pytest.mark.parametrize("eff", ["orifice_law", "air_leak", "valve_asymmetry", "gas_polytropic"])
+def test_the_synth_enlarges_an_absorbed_effect_until_a_recalibration_leaves_half_its_size(eff):
+    # The synth's floor is a chord refit (verify.synth._Refit); the full refit here checks it independently.
+    fp = footprint(eff, 11, 12.0)
+    t = synthesize(eff, 11, 12.0).truth
+    assert t["footprint_enlarged"] and fp["size_rel_noise"] > t["target_size_rel_noise"]
+    goal = t["target_size_rel_noise"] / REDRAW_FACTOR
+    assert 0.6 * goal <= fp["footprint_rel_noise"] < 1.0  # what is left is there, and still below the noise
+    plain = synthesize(eff, 11, 12.0, footprint_floor=False).truth
+    assert abs(plain["parameters"][FAMILIES[eff].param]) < abs(t["parameters"][FAMILIES[eff].param])
+
+
+def test_an_effect_the_calibration_cannot_absorb_is_sized_as_before():
+    a = synthesize("trapped_air", 11, 12.0)
+    b = synthesize("trapped_air", 11, 12.0, footprint_floor=False)
+    assert not a.truth["footprint_enlarged"] and a.recording.equals(b.recording)
+    assert a.truth["footprint_rel_noise_linear"] >= a.truth["target_size_rel_noise"] / REDRAW_FACTOR

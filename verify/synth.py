@@ -58,13 +58,14 @@ NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
 # CHOICE (session 6): an effect the (estimate) parameters can mimic is gone after any calibration (a laminar
 # orifice part is another orifice area at one mean flow; session 5 measured orifice_law keeping 3-5 % of its
 # imprint, verify.synth_footprint). The same factor as the redraw: an effect whose *footprint* (what a refit
-# of the seven PERTURB factors leaves, linearised and bounded here, ``_Refit``) is below target / REDRAW_FACTOR is
+# of the seven PERTURB factors leaves, ``_Refit``) is below target / REDRAW_FACTOR is
 # enlarged until its footprint is target / REDRAW_FACTOR. Its imprint is then above the drawn size, but the
 # residual an engineer sees after calibrating is still below the noise: concealed by the calibration.
 # A record whose footprint already carries it is sized as before, bit for bit.
 FOOTPRINT_CHANNELS = NOISE_CHANNELS + ("u_valve_mV",)  # u: the diagnosis's input, so it is evidence too
 FOOTPRINT_STEP = 4  # every 4th logger sample (128 Hz): the refit directions are slower than 30 Hz
-FOOTPRINT_DF = 1e-4  # factor step of the refit's central-difference directions
+FOOTPRINT_DF = 1e-4  # factor step of the refit's central-difference Jacobian
+FOOTPRINT_NFEV = 20  # closed-loop runs of the refit's trust-region steps at most
 
 
 @dataclass(frozen=True)
@@ -229,36 +230,46 @@ def _ratio(imp: dict, noise: dict) -> float:
 
 
 class _Refit:
-    """What a refit of the (estimate) factors can mimic at one operating point, linearised: the central-difference
-    directions of the noiseless closed loop in the 7 PERTURB factors, on FOOTPRINT_CHANNELS relative to noise,
-    the factors bounded to 1 +- 2u as ``verify.synth_footprint`` bounds them. ``footprint(logger)`` is the rms per
-    measured channel (the largest) of what the best bounded move leaves of an imprint: 15 runs where the
-    nonlinear refit takes ~160. CHOICE: central differences at 1e-4; a forward step of 1e-3 straddles the
-    loop's non-smooth points (dead band, clamps) and gave directions off by up to 10x (gas_polytropic 802)."""
+    """What a refit of the (estimate) factors leaves of an imprint at one operating point: a bounded least-squares
+    refit of the 7 PERTURB factors (to 1 +- 2u, as ``verify.synth_footprint`` bounds them) of the noiseless
+    closed loop without the effect to the one with it, on FOOTPRINT_CHANNELS relative to noise.
+    ``footprint(logger)`` is the rms per measured channel (the largest) of its residual.
+
+    CHOICE: a chord method: the Jacobian is taken once, by central differences at 1e-4, and every trust-region
+    step is a real closed-loop run (about 35 runs a footprint where ``verify.synth_footprint`` takes ~160).
+    The linear projection alone is not enough: a polytropic index or an exhaust asymmetry is absorbed by moves
+    of 10-25 % along curved directions, where it left 4-8x what the nonlinear refit leaves (gas_polytropic
+    seed 11: 0.17 against 0.04 x noise). A forward step of 1e-3 straddles the loop's non-smooth points (dead
+    band, clamps) and gave directions off by up to 10x."""
 
     def __init__(self, bench: Bench, true_bench: Bench, op: dict, f: dict, duration_s: float, seed: int,
                  ref: pd.DataFrame) -> None:
         self.scale = dict(_noise_rms(bench), u_valve_mV=bench.noise.valve_readback_rms_mV)
+        self.bench, self.noise, self.op, self.duration_s, self.seed = bench, true_bench.noise, op, duration_s, seed
+        self.f0 = np.array([f[k] for k in PERTURB])
         self.ref = self._stack(ref)
         cols = []
-        for k in PERTURB:
-            ends = [self._stack(_run(replace(bench_with_factors(bench, op, dict(f, **{k: f[k] + s * FOOTPRINT_DF})),
-                                             noise=true_bench.noise), op, duration_s, seed, np.zeros(N_AUG),
-                                     noise=False).logger) for s in (1.0, -1.0)]
-            cols.append((ends[0] - ends[1]).ravel() / (2.0 * FOOTPRINT_DF))
+        for i in range(len(PERTURB)):
+            ends = [self._model(self.f0 + s * FOOTPRINT_DF * np.eye(len(PERTURB))[i]) for s in (1.0, -1.0)]
+            cols.append((ends[0] - ends[1]) / (2.0 * FOOTPRINT_DF))
         self.jac = np.stack(cols, axis=1)
-        self.bounds = (np.array([1.0 - 2.0 * u - f[k] for k, u in PERTURB.items()]),
-                       np.array([1.0 + 2.0 * u - f[k] for k, u in PERTURB.items()]))
+        self.bounds = (np.array([1.0 - 2.0 * u for u in PERTURB.values()]),
+                       np.array([1.0 + 2.0 * u for u in PERTURB.values()]))
 
     def _stack(self, lo: pd.DataFrame) -> np.ndarray:
-        return np.stack([lo[ch].to_numpy()[::FOOTPRINT_STEP] / self.scale[ch] for ch in FOOTPRINT_CHANNELS])
+        return np.concatenate([lo[ch].to_numpy()[::FOOTPRINT_STEP] / self.scale[ch] for ch in FOOTPRINT_CHANNELS])
+
+    def _model(self, x: np.ndarray) -> np.ndarray:
+        b = replace(bench_with_factors(self.bench, self.op, dict(zip(PERTURB, map(float, x)))), noise=self.noise)
+        return self._stack(_run(b, self.op, self.duration_s, self.seed, np.zeros(N_AUG), noise=False).logger)
 
     def footprint(self, lo: pd.DataFrame) -> float:
-        from scipy.optimize import lsq_linear
+        from scipy.optimize import least_squares
 
-        r = (self._stack(lo) - self.ref).ravel()
-        move = lsq_linear(self.jac, r, bounds=self.bounds).x
-        left = (r - self.jac @ move).reshape(len(FOOTPRINT_CHANNELS), -1)
+        target = self._stack(lo)
+        sol = least_squares(lambda x: self._model(x) - target, self.f0, jac=lambda x: self.jac,
+                            bounds=self.bounds, x_scale=0.05, max_nfev=FOOTPRINT_NFEV)
+        left = sol.fun.reshape(len(FOOTPRINT_CHANNELS), -1)
         return float(max(np.sqrt(np.mean(left[i] ** 2)) for i in range(len(NOISE_CHANNELS))))
 
 
@@ -283,7 +294,7 @@ def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float
 
 def _floor(fam: Family, slot: int, val: float, true_bench: Bench, op: dict, duration_s: float, seed: int,
            goal: float, refit: _Refit) -> tuple[float, float]:
-    """``val`` enlarged (within the plausible range) until its linearised footprint is ``goal`` x noise (+-10 %),
+    """``val`` enlarged (within the plausible range) until its footprint (``_Refit``) is ``goal`` x noise (+-10 %),
     if it is below that; the value and its footprint. The footprint grows faster than the slot value once
     the refit's bounds bind, so the search is a power-law secant inside a bracket, not a one-sided secant."""
     aug = np.zeros(N_AUG)

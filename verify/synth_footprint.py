@@ -33,15 +33,17 @@ FIT_NFEV = 20  # trust-region steps at most (each with 7 more runs for the Jacob
 
 
 def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
-              size_rel_noise: float | None = None) -> dict:
-    """The footprint of ``synthesize(effect, seed, duration_s, size_rel_noise=...)``'s planted effect after a refit of the
-    (estimate) parameters: its rms per channel relative to noise (and the largest over p_fluid, p_air, w),
-    the imprint's beside it, and the refitted factors with the true ones."""
+              size_rel_noise: float | None = None, footprint_floor: bool = True) -> dict:
+    """The footprint of ``synthesize(effect, seed, duration_s, size_rel_noise=..., footprint_floor=...)``'s planted
+    effect after a refit of the (estimate) parameters: its rms per channel relative to noise (and the largest
+    over p_fluid, p_air, w), the imprint's beside it, and the refitted factors with the true ones. The synth's
+    own floor (``verify.synth._Refit``) is a cheaper chord refit; this full refit checks it."""
     from scipy.optimize import least_squares
 
     from verify import synth
 
-    t = synth.synthesize(effect, seed, duration_s, bench, size_rel_noise=size_rel_noise).truth
+    t = synth.synthesize(effect, seed, duration_s, bench, size_rel_noise=size_rel_noise,
+                         footprint_floor=footprint_floor).truth
     if effect == "none":
         zero = {ch: 0.0 for ch in CHANNELS}
         return {"footprint_rel_noise": 0.0, "footprint_rel_noise_by_channel": zero,
