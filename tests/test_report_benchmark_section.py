@@ -8,9 +8,10 @@ from verify.report import ReportContext
 from verify.sections import s66_diagnosis_benchmark as section
 
 
-def _row(eff, seed, named, fp=None):
+def _row(eff, seed, named, fp=None, enlarged=False):
     r = {"effect": eff, "seed": seed, "named": named, "correct": named == eff, "size_rel_noise": 0.5,
-         "param_ok": True if named == eff and eff != "none" else None, "duration_s": 60.0}
+         "param_ok": True if named == eff and eff != "none" else None, "duration_s": 60.0,
+         "footprint_enlarged": enlarged}
     if fp is not None:
         r["footprint_rel_noise"] = fp
     return r
@@ -18,7 +19,7 @@ def _row(eff, seed, named, fp=None):
 
 def test_section_scores_the_committed_log(tmp_path, monkeypatch):
     rows = [_row("air_leak", 1, "air_leak", 0.3), _row("air_leak", 2, "air_leak", 0.2),
-            _row("orifice_law", 3, "none", 0.02), _row("none", 4, "none"), _row("none", 5, "sensor_lag")]
+            _row("orifice_law", 3, "none", 0.02, enlarged=True), _row("none", 4, "none"), _row("none", 5, "sensor_lag")]
     (tmp_path / "chamber.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (tmp_path / "chamber.json").write_text(json.dumps({"setup": "2 per family", "commit": "abc1234",
                                                        "date": "2026-12-14", "machine": "2 cores"}))
@@ -29,7 +30,8 @@ def test_section_scores_the_committed_log(tmp_path, monkeypatch):
     html = section.build(ctx)
     assert "abc1234" in html and "5 cases" in html
     assert "<td>0.667</td>" in html and "<td>no</td>" in html  # 2 of 3 effect cases: below the 0.90 goal
-    assert "<td>2/2</td>" in html and "<td>0/1</td>" in html  # air_leak, orifice_law
+    assert "<td>2/2</td>" in html and "<td>0/1</td>" in html  # named first: air_leak, orifice_law
+    assert "<td>0/2</td>" in html and "<td>1/1</td>" in html  # enlarged by the synth's footprint floor
     assert "1/2" in html and "sensor_lag" in html  # the no-effect case that was not answered none
     assert ctx.figures == ["fig_diag_chamber_benchmark.png"] and (out / ctx.figures[0]).stat().st_size > 1000
 

@@ -120,3 +120,12 @@ def test_an_operating_point_that_cannot_carry_the_effect_is_redrawn(monkeypatch)
     first = synthesize("supply_droop", 3201, 20.0).truth
     assert first["operating_redraws"] == 0 and first["size_rel_noise"] < first["target_size_rel_noise"] / 2
     assert first["operating"] != t["operating"]
+
+
+def test_cli_says_what_a_recalibration_leaves_and_whether_the_effect_was_enlarged(tmp_path, capsys):
+    assert main(["synth", "--effect", "orifice_law", "--seed", "2", "--out", str(tmp_path),
+                 "--duration", str(DUR)]) == 0
+    out = capsys.readouterr().out
+    truth = json.loads((tmp_path / "truth.json").read_text())
+    assert truth["footprint_enlarged"] and "enlarged" in out
+    assert f"{truth['footprint_rel_noise_refit']:.2f} x noise left after a recalibration" in out

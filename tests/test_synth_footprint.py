@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from verify.synth import FAMILIES, REDRAW_FACTOR, synthesize
@@ -47,4 +49,22 @@ def test_an_effect_the_calibration_cannot_absorb_is_sized_as_before():
     a = synthesize("trapped_air", 11, 12.0)
     b = synthesize("trapped_air", 11, 12.0, footprint_floor=False)
     assert not a.truth["footprint_enlarged"] and a.recording.equals(b.recording)
-    assert a.truth["footprint_rel_noise_linear"] >= a.truth["target_size_rel_noise"] / REDRAW_FACTOR
+    assert a.truth["footprint_rel_noise_refit"] >= a.truth["target_size_rel_noise"] / REDRAW_FACTOR
+
+
+def test_missing_only_keeps_the_footprints_a_log_already_has(tmp_path):
+    from verify.benchmarks.diagnose_chamber import read_log
+    from verify.synth_footprint import add_footprints
+
+    base = {"effect": "none", "named": "none", "correct": True, "size_rel_noise": 0.0, "param_ok": None,
+            "duration_s": 6.0}
+    log = tmp_path / "log.jsonl"
+    log.write_text(json.dumps(dict(base, seed=3, footprint_rel_noise=0.123)) + "\n"
+                   + json.dumps(dict(base, seed=4)) + "\n")
+    add_footprints(str(log), str(tmp_path / "out.jsonl"), missing_only=True)
+    rows = read_log(tmp_path / "out.jsonl")
+    assert [r["seed"] for r in rows] == [3, 4]
+    assert rows[0]["footprint_rel_noise"] == 0.123  # kept, though a no-effect record has none
+    assert rows[1]["footprint_rel_noise"] == 0.0  # computed
+    add_footprints(str(log), str(tmp_path / "all.jsonl"))
+    assert read_log(tmp_path / "all.jsonl")[0]["footprint_rel_noise"] == 0.0  # recomputed without it

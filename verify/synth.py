@@ -18,7 +18,9 @@ imprint rms over the measured channels p_fluid, p_air, w is ``size_rel_noise``
 the noise of the raw residual, and the loop masks what it regulates (volume).
 Where the operating point cannot carry the effect at that size (at the top of
 its plausible range the imprint stays off it by more than a factor 2) the
-operating point is redrawn (``REDRAW_FACTOR``, ``MAX_REDRAWS``).
+operating point is redrawn (``REDRAW_FACTOR``, ``MAX_REDRAWS``). An effect
+the (estimate) parameters can mimic is enlarged until a refit of them leaves
+half its drawn size (``_Refit``, ``_floor``): concealed by the calibration.
 
 The truth (effect, parameters, imprint) goes to ``truth.json`` BESIDE the
 recording, never into the recording or its sidecar. Never: import or call the
@@ -380,7 +382,7 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                 break
         truth.update(operating=op, perturbed=perturbed, operating_redraws=redraw)
         if fp is not None:
-            truth.update(footprint_rel_noise_linear=fp, footprint_enlarged=enlarged)
+            truth.update(footprint_rel_noise_refit=fp, footprint_enlarged=enlarged)
         aug[slot] = val
         params = {fam.param: float(val)}
         if effect == "sensor_gain_offset":
@@ -404,8 +406,10 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
         "notes": ("Synthetic recording: plant of bench.md with its (estimate) parameters perturbed within their "
                   "uncertainty, float controller, sensor noise, 512 Hz logger and DAQ. If a left-out effect was "
                   "planted it is concealed: sized so its imprint (difference of noiseless runs with and "
-                  "without it) stays below each measured channel's sensor noise, and the loop regulates the "
-                  "volume it would disturb. What was planted is only in truth.json beside this file."),
+                  "without it) stays below each measured channel's sensor noise, or, where a calibration of "
+                  "the estimate parameters absorbs most of it, so that what such a calibration leaves does; "
+                  "the loop regulates the volume it would disturb. What was planted is only in truth.json "
+                  "beside this file."),
     }
     return Synth(recording=rec, sidecar=sidecar, truth=truth)
 

@@ -88,9 +88,10 @@ def _row_footprint(row: dict) -> dict:
                 footprint_u_rel_noise=fp["footprint_rel_noise_by_channel"]["u_valve_mV"])
 
 
-def add_footprints(log: str, out: str, workers: int = 1) -> list[dict]:
+def add_footprints(log: str, out: str, workers: int = 1, missing_only: bool = False) -> list[dict]:
     """Every row of a chamber benchmark log (``verify.benchmarks.diagnose_chamber.read_log``) with its
-    case's footprint added, written to ``out`` (atomically) in the log's order."""
+    case's footprint added, written to ``out`` (atomically) in the log's order. ``missing_only`` keeps the
+    footprint a row already has (rows of a resumed run whose recordings did not change)."""
     import json
     from concurrent.futures import ProcessPoolExecutor
 
@@ -98,8 +99,10 @@ def add_footprints(log: str, out: str, workers: int = 1) -> list[dict]:
     from verify.benchmarks.diagnose_chamber import read_log
 
     rows = read_log(log)
+    todo = [i for i, r in enumerate(rows) if not (missing_only and "footprint_rel_noise" in r)]
     with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-        done = list(pool.map(_row_footprint, rows))
+        new = dict(zip(todo, pool.map(_row_footprint, [rows[i] for i in todo])))
+    done = [new.get(i, r) for i, r in enumerate(rows)]
     write_text(out, "".join(json.dumps(r) + "\n" for r in done))
     return done
 
@@ -114,9 +117,10 @@ if __name__ == "__main__":
     ap.add_argument("log")
     ap.add_argument("out")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--missing-only", action="store_true", help="keep the footprints rows already have")
     a = ap.parse_args()
     try:
-        add_footprints(a.log, a.out, a.workers)
+        add_footprints(a.log, a.out, a.workers, a.missing_only)
     except (KitError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)  # bad input, as the compliance CLI exits

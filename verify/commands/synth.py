@@ -28,7 +28,11 @@ def _run(args: argparse.Namespace) -> int:
     check_effect(args.effect)
     s = synthesize(args.effect, args.seed, args.duration)
     path = write_synth(s, args.out, args.format)
-    size = s.truth.get("size_rel_noise", 0.0)
+    t = s.truth
+    size = t.get("size_rel_noise", 0.0)
+    left = (f", {t['footprint_rel_noise_refit']:.2f} x noise left after a recalibration"
+            + (" (enlarged: a recalibration absorbs most of it)" if t.get("footprint_enlarged") else "")
+            if "footprint_rel_noise_refit" in t else "")
     print(f"wrote {path} ({len(s.recording)} rows) and {path.parent / 'truth.json'}; effect {args.effect}"
-          + (f", imprint {size:.2f} x noise" if args.effect != "none" else ""))
+          + (f", imprint {size:.2f} x noise{left}" if args.effect != "none" else ""))
     return 0

@@ -57,12 +57,15 @@ def build(ctx) -> str:
     for r in rows:
         if r["effect"] == "none":
             continue
-        f = fam_rows.setdefault(r["effect"], {"family": r["effect"], "right": 0, "cases": 0, "missed as": []})
+        f = fam_rows.setdefault(r["effect"], {"family": r["effect"], "right": 0, "cases": 0, "missed as": [],
+                                              "enlarged": 0})
         f["cases"] += 1
         f["right"] += bool(r["correct"])
+        f["enlarged"] += bool(r.get("footprint_enlarged"))  # rows of a run before the synth's floor: not
         if not r["correct"]:
             f["missed as"].append(r["named"])
     table = [{"family": f["family"], "named first": f"{f['right']}/{f['cases']}",
+              "enlarged by the footprint floor": f"{f['enlarged']}/{f['cases']}",
               "the misses were answered": ", ".join(f["missed as"]) or "-"} for f in fam_rows.values()]
     none = [r for r in rows if r["effect"] == "none"]
     curves = {"imprint / noise (the synth's size)": s["chamber_detection_curve"]}
