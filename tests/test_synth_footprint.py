@@ -35,7 +35,7 @@ def test_no_effect_has_no_footprint():
 
 @pytest.mark.parametrize("eff", ["orifice_law", "air_leak", "valve_asymmetry", "gas_polytropic"])
 def test_the_synth_enlarges_an_absorbed_effect_until_a_recalibration_leaves_half_its_size(eff):
-    # The synth's floor is a chord refit (verify.synth._Refit); the full refit here checks it independently.
+    # The synth's floor is a chord refit (verify.synth.Refit); the full refit here checks it independently.
     fp = footprint(eff, 11, 12.0)
     t = synthesize(eff, 11, 12.0).truth
     assert t["footprint_enlarged"] and fp["size_rel_noise"] > t["target_size_rel_noise"]

@@ -20,7 +20,7 @@ Where the operating point cannot carry the effect at that size (at the top of
 its plausible range the imprint stays off it by more than a factor 2) the
 operating point is redrawn (``REDRAW_FACTOR``, ``MAX_REDRAWS``). An effect
 the (estimate) parameters can mimic is enlarged until a refit of them leaves
-half its drawn size (``_Refit``, ``_floor``): concealed by the calibration.
+half its drawn size (``Refit``, ``_floor``): concealed by the calibration.
 
 The truth (effect, parameters, imprint) goes to ``truth.json`` BESIDE the
 recording, never into the recording or its sidecar. Never: import or call the
@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +61,7 @@ NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
 # CHOICE (session 6): an effect the (estimate) parameters can mimic is gone after any calibration (a laminar
 # orifice part is another orifice area at one mean flow; session 5 measured orifice_law keeping 3-5 % of its
 # imprint, verify.synth_footprint). The same factor as the redraw: an effect whose *footprint* (what a refit
-# of the seven PERTURB factors leaves, ``_Refit``) is below target / REDRAW_FACTOR is
+# of the seven PERTURB factors leaves, ``Refit``) is below target / REDRAW_FACTOR is
 # enlarged until its footprint is target / REDRAW_FACTOR. Its imprint is then above the drawn size, but the
 # residual an engineer sees after calibrating is still below the noise: concealed by the calibration.
 # A record whose footprint already carries it is sized as before, bit for bit.
@@ -231,7 +232,7 @@ def _ratio(imp: dict, noise: dict) -> float:
     return max(imp[ch] / noise[ch] for ch in NOISE_CHANNELS)
 
 
-class _Refit:
+class Refit:
     """What a refit of the (estimate) factors leaves of an imprint at one operating point: a bounded least-squares
     refit of the 7 PERTURB factors (to 1 +- 2u, as ``verify.synth_footprint`` bounds them) of the noiseless
     closed loop without the effect to the one with it, on FOOTPRINT_CHANNELS relative to noise.
@@ -249,27 +250,32 @@ class _Refit:
         self.scale = dict(_noise_rms(bench), u_valve_mV=bench.noise.valve_readback_rms_mV)
         self.bench, self.noise, self.op, self.duration_s, self.seed = bench, true_bench.noise, op, duration_s, seed
         self.f0 = np.array([f[k] for k in PERTURB])
-        self.ref = self._stack(ref)
-        cols = []
-        for i in range(len(PERTURB)):
-            ends = [self._model(self.f0 + s * FOOTPRINT_DF * np.eye(len(PERTURB))[i]) for s in (1.0, -1.0)]
-            cols.append((ends[0] - ends[1]) / (2.0 * FOOTPRINT_DF))
-        self.jac = np.stack(cols, axis=1)
+        self.ref = self.stack(ref)
         self.bounds = (np.array([1.0 - 2.0 * u for u in PERTURB.values()]),
                        np.array([1.0 + 2.0 * u for u in PERTURB.values()]))
 
-    def _stack(self, lo: pd.DataFrame) -> np.ndarray:
+    @cached_property
+    def jac(self) -> np.ndarray:
+        cols = []
+        for i in range(len(PERTURB)):
+            ends = [self.model(self.f0 + s * FOOTPRINT_DF * np.eye(len(PERTURB))[i]) for s in (1.0, -1.0)]
+            cols.append((ends[0] - ends[1]) / (2.0 * FOOTPRINT_DF))
+        return np.stack(cols, axis=1)
+
+    def stack(self, lo: pd.DataFrame) -> np.ndarray:
+        """FOOTPRINT_CHANNELS of a logger frame, every FOOTPRINT_STEP-th sample, relative to noise, end to end."""
         return np.concatenate([lo[ch].to_numpy()[::FOOTPRINT_STEP] / self.scale[ch] for ch in FOOTPRINT_CHANNELS])
 
-    def _model(self, x: np.ndarray) -> np.ndarray:
+    def model(self, x: np.ndarray) -> np.ndarray:
+        """``stack`` of the noiseless closed loop without the effect at the (estimate) factors ``x``."""
         b = replace(bench_with_factors(self.bench, self.op, dict(zip(PERTURB, map(float, x)))), noise=self.noise)
-        return self._stack(_run(b, self.op, self.duration_s, self.seed, np.zeros(N_AUG), noise=False).logger)
+        return self.stack(_run(b, self.op, self.duration_s, self.seed, np.zeros(N_AUG), noise=False).logger)
 
     def footprint(self, lo: pd.DataFrame) -> float:
         from scipy.optimize import least_squares
 
-        target = self._stack(lo)
-        sol = least_squares(lambda x: self._model(x) - target, self.f0, jac=lambda x: self.jac,
+        target = self.stack(lo)
+        sol = least_squares(lambda x: self.model(x) - target, self.f0, jac=lambda x: self.jac,
                             bounds=self.bounds, x_scale=0.05, max_nfev=FOOTPRINT_NFEV)
         left = sol.fun.reshape(len(FOOTPRINT_CHANNELS), -1)
         return float(max(np.sqrt(np.mean(left[i] ** 2)) for i in range(len(NOISE_CHANNELS))))
@@ -295,8 +301,8 @@ def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float
 
 
 def _floor(fam: Family, slot: int, val: float, true_bench: Bench, op: dict, duration_s: float, seed: int,
-           goal: float, refit: _Refit) -> tuple[float, float]:
-    """``val`` enlarged (within the plausible range) until its footprint (``_Refit``) is ``goal`` x noise (+-10 %),
+           goal: float, refit: Refit) -> tuple[float, float]:
+    """``val`` enlarged (within the plausible range) until its footprint (``Refit``) is ``goal`` x noise (+-10 %),
     if it is below that; the value and its footprint. The footprint grows faster than the slot value once
     the refit's bounds bind, so the search is a power-law secant inside a bracket, not a one-sided secant."""
     aug = np.zeros(N_AUG)
@@ -368,7 +374,7 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
             sized = target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR
             fp, enlarged = None, False
             if sized and footprint_floor:
-                refit = _Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
+                refit = Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
                 goal = target / REDRAW_FACTOR
                 new, fp = _floor(fam, slot, val, true_bench, op, duration_s, seed, goal, refit)
                 if new != val:

@@ -27,8 +27,6 @@ import numpy as np
 from ref.bench_params import BENCH, Bench
 from ref.plant_params import N_AUG
 
-CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm", "u_valve_mV")  # u: the diagnosis's input, so evidence too
-FIT_STEP = 4  # every 4th logger sample (128 Hz) in the fit: the effects here are slower than 30 Hz
 FIT_NFEV = 20  # trust-region steps at most (each with 7 more runs for the Jacobian)
 
 
@@ -37,7 +35,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
     """The footprint of ``synthesize(effect, seed, duration_s, size_rel_noise=..., footprint_floor=...)``'s planted
     effect after a refit of the (estimate) parameters: its rms per channel relative to noise (and the largest
     over p_fluid, p_air, w), the imprint's beside it, and the refitted factors with the true ones. The synth's
-    own floor (``verify.synth._Refit``) is a cheaper chord refit; this full refit checks it."""
+    own floor (``verify.synth.Refit``) is a cheaper chord refit; this full refit checks it."""
     from scipy.optimize import least_squares
 
     from verify import synth
@@ -45,7 +43,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
     t = synth.synthesize(effect, seed, duration_s, bench, size_rel_noise=size_rel_noise,
                          footprint_floor=footprint_floor).truth
     if effect == "none":
-        zero = {ch: 0.0 for ch in CHANNELS}
+        zero = {ch: 0.0 for ch in synth.FOOTPRINT_CHANNELS}
         return {"footprint_rel_noise": 0.0, "footprint_rel_noise_by_channel": zero,
                 "imprint_rel_noise_by_channel": dict(zero), "size_rel_noise": 0.0, "refit_factors": {},
                 "true_factors": {}}
@@ -53,33 +51,24 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
     aug[t["slot"]] = next(v for k, v in t["parameters"].items() if k not in ("channel", "offset"))
     op = t["operating"]
     keys = list(synth.PERTURB)
-    f_true = np.array([t["perturbed"]["factors"][k] for k in keys])
-    eff = synth._run(synth.bench_with_factors(bench, op, dict(zip(keys, f_true))), op, duration_s, seed, aug,
-                     noise=False)
-    keep = slice(None, None, FIT_STEP)
-    scale = dict(synth._noise_rms(bench), u_valve_mV=bench.noise.valve_readback_rms_mV)
-
-    def channels(lo) -> np.ndarray:
-        return np.concatenate([lo[ch].to_numpy()[keep] / scale[ch] for ch in CHANNELS])
-
-    target = channels(eff.logger)
-
-    def resid(f: np.ndarray) -> np.ndarray:
-        b = synth.bench_with_factors(bench, op, dict(zip(keys, f)))
-        return channels(synth._run(b, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger) - target
-
-    r0 = resid(f_true)  # the imprint itself, before any refit
-    lo_b = np.array([1.0 - 2.0 * u for u in synth.PERTURB.values()])
-    hi_b = np.array([1.0 + 2.0 * u for u in synth.PERTURB.values()])
-    sol = least_squares(resid, f_true, bounds=(lo_b, hi_b), diff_step=1e-3, x_scale=0.05, max_nfev=FIT_NFEV)
-    res = sol.fun.reshape(len(CHANNELS), -1)
-    rel = {ch: float(np.sqrt(np.mean(res[i] ** 2))) for i, ch in enumerate(CHANNELS)}
-    rel0 = r0.reshape(len(CHANNELS), -1)
+    f_true = {k: t["perturbed"]["factors"][k] for k in keys}
+    true_bench = synth.bench_with_factors(bench, op, f_true)
+    refit = synth.Refit(bench, true_bench, op, f_true, duration_s, seed,
+                        synth._run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger)
+    target = refit.stack(synth._run(true_bench, op, duration_s, seed, aug, noise=False).logger)
+    r0 = refit.ref - target  # the imprint itself, before any refit
+    # scipy's own forward-difference Jacobian at every step, not the synth's chord: the check of it
+    sol = least_squares(lambda f: refit.model(f) - target, refit.f0, bounds=refit.bounds, diff_step=1e-3,
+                        x_scale=0.05, max_nfev=FIT_NFEV)
+    chans = synth.FOOTPRINT_CHANNELS
+    res, res0 = sol.fun.reshape(len(chans), -1), r0.reshape(len(chans), -1)
+    rel = {ch: float(np.sqrt(np.mean(res[i] ** 2))) for i, ch in enumerate(chans)}
     return {"footprint_rel_noise": max(rel[ch] for ch in synth.NOISE_CHANNELS),
             "footprint_rel_noise_by_channel": rel,
-            "imprint_rel_noise_by_channel": {ch: float(np.sqrt(np.mean(rel0[i] ** 2))) for i, ch in enumerate(CHANNELS)},
+            "imprint_rel_noise_by_channel": {ch: float(np.sqrt(np.mean(res0[i] ** 2))) for i, ch in enumerate(chans)},
             "size_rel_noise": t["size_rel_noise"],
-            "refit_factors": dict(zip(keys, map(float, sol.x))), "true_factors": dict(zip(keys, map(float, f_true)))}
+            "refit_factors": dict(zip(keys, map(float, sol.x))),
+            "true_factors": {k: float(v) for k, v in f_true.items()}}
 
 
 def _row_footprint(row: dict) -> dict:
