@@ -291,8 +291,17 @@ def test_panel_command_refuses_bad_arguments():
     assert main(["panel", "--speed", "0", "--no-browser"]) == 2
 
 
+def _ignore_and_block_sigint() -> None:  # what a test runner or a background shell may hand down
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+
+
 @pytest.mark.slow
-def test_panel_command_serves_and_stops_cleanly_on_ctrl_c():
+@pytest.mark.parametrize("sig,inherited", [("SIGINT", None), ("SIGINT", _ignore_and_block_sigint),
+                                           ("SIGTERM", None)])
+def test_panel_command_serves_and_stops_cleanly_on_ctrl_c(sig, inherited):
     import os
     import re
     import signal
@@ -302,7 +311,8 @@ def test_panel_command_serves_and_stops_cleanly_on_ctrl_c():
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "verify.cli", "panel", "--port", "0", "--no-browser"],
-                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env)
+                            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env,
+                            preexec_fn=inherited)
     try:
         line = proc.stdout.readline()  # "compliance panel: serving http://127.0.0.1:PORT/ ..."
         m = re.search(r"http://127\.0\.0\.1:(\d+)/", line)
@@ -311,7 +321,7 @@ def test_panel_command_serves_and_stops_cleanly_on_ctrl_c():
             assert json.loads(r.read())["slope"]["max"] == 5.0
         with urllib.request.urlopen(f"http://127.0.0.1:{m.group(1)}/", timeout=10) as r:
             assert b"Compliance chamber" in r.read()
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(getattr(signal, sig))
         assert proc.wait(timeout=15) == 0
     finally:
         if proc.poll() is None:

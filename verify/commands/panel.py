@@ -57,10 +57,38 @@ def _run(args: argparse.Namespace) -> int:
             webbrowser.open(server.url)
         except Exception:  # noqa: BLE001 -- no browser is not an error: the URL is printed
             pass
+    restore = _stop_on_ctrl_c()
     try:
         server.serve_forever()
     except KeyboardInterrupt:
         print("compliance panel: stopping", file=sys.stderr)
     finally:
         server.stop()
+        restore()
     return 0
+
+
+def _stop_on_ctrl_c():
+    """Make Ctrl-C (SIGINT) and SIGTERM stop the panel whatever the parent process left; returns the undo.
+
+    A process inherits its signal mask and ignored signals: started by a test runner or a non-interactive
+    shell it can have SIGINT blocked or ignored, and "Ctrl-C stops" would not hold (seen under pytest-xdist:
+    the panel sat in its select loop 15 s after SIGINT). Only the main thread may set handlers."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    old = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    blocked = signal.pthread_sigmask(signal.SIG_UNBLOCK, old) & set(old)
+
+    def restore() -> None:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_BLOCK, blocked)
+    return restore
