@@ -218,7 +218,11 @@ def _run(bench: Bench, op: dict, duration_s: float, seed: int, aug: np.ndarray, 
 
 
 def _imprint(bench: Bench, op: dict, duration_s: float, seed: int, aug: np.ndarray, ref: pd.DataFrame) -> dict:
-    lo = _run(bench, op, duration_s, seed, aug, noise=False).logger
+    return _imprint_of(_run(bench, op, duration_s, seed, aug, noise=False).logger, ref)
+
+
+def _imprint_of(lo: pd.DataFrame, ref: pd.DataFrame) -> dict:
+    """rms of a noiseless run's logger against the run without the effect, per channel."""
     return {ch: float(np.sqrt(np.mean((lo[ch].to_numpy() - ref[ch].to_numpy()) ** 2)))
             for ch in NOISE_CHANNELS + ("u_valve_mV",)}
 
@@ -282,8 +286,9 @@ class Refit:
 
 
 def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float, seed: int, sign: float,
-          target: float, noise: dict, ref: pd.DataFrame) -> tuple[float, dict]:
-    """The slot value whose imprint is ``target`` x noise (within the family's plausible range), and its imprint."""
+          target: float, noise: dict, ref: pd.DataFrame) -> tuple[float, dict, pd.DataFrame]:
+    """The slot value whose imprint is ``target`` x noise (within the family's plausible range), its imprint and
+    the logger of its noiseless run."""
     aug = np.zeros(N_AUG)
     val = fam.trial * (sign if fam.signed else 1.0)
     for _ in range(3):  # secant on the (nearly linear) imprint: two or three runs suffice
@@ -297,23 +302,27 @@ def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float
             break
         val = new
     aug[slot] = val
-    return val, _imprint(true_bench, op, duration_s, seed, aug, ref)
+    lo = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
+    return val, _imprint_of(lo, ref), lo
 
 
-def _floor(fam: Family, slot: int, val: float, true_bench: Bench, op: dict, duration_s: float, seed: int,
-           goal: float, refit: Refit) -> tuple[float, float]:
-    """``val`` enlarged (within the plausible range) until its footprint (``Refit``) is ``goal`` x noise (+-10 %),
-    if it is below that; the value and its footprint. The footprint grows faster than the slot value once
-    the refit's bounds bind, so the search is a power-law secant inside a bracket, not a one-sided secant."""
+def _floor(fam: Family, slot: int, val: float, lo_val: pd.DataFrame, true_bench: Bench, op: dict,
+           duration_s: float, seed: int, goal: float, refit: Refit) -> tuple[float, float, pd.DataFrame]:
+    """``val`` (its noiseless run's logger ``lo_val``) enlarged within the plausible range until its footprint
+    (``Refit``) is ``goal`` x noise (+-10 %), if it is below that; the value, its footprint and its run's logger.
+    The footprint grows faster than the slot value once the refit's bounds bind, so the search is a power-law
+    secant inside a bracket, not a one-sided secant."""
     aug = np.zeros(N_AUG)
+    last = {"lo": lo_val}
 
     def fp_at(v: float) -> float:
         aug[slot] = v
-        return refit.footprint(_run(true_bench, op, duration_s, seed, aug, noise=False).logger)
+        last["lo"] = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
+        return refit.footprint(last["lo"])
 
-    fp = fp_at(val)
+    fp = refit.footprint(lo_val)
     if fp >= goal or fp <= 0 or not math.isfinite(fp):
-        return val, fp
+        return val, fp, lo_val
     lo, fp_lo, hi, fp_hi = abs(val), fp, None, None
     mag = abs(val)
     for _ in range(8):
@@ -329,7 +338,7 @@ def _floor(fam: Family, slot: int, val: float, true_bench: Bench, op: dict, dura
             lo, fp_lo = mag, fp
         else:
             hi, fp_hi = mag, fp
-    return float(mag * np.sign(val)), fp
+    return float(mag * np.sign(val)), fp, last["lo"]
 
 
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
@@ -370,19 +379,15 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                 op = _operating(rng_op, duration_s, bench)
                 true_bench, perturbed = _true_bench(rng_op, op, bench, logger_input_noise)
             ref = _run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger
-            val, imp = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise, ref)
+            val, imp, lo = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise, ref)
             sized = target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR
             fp, enlarged = None, False
             if sized and footprint_floor:
                 refit = Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
                 goal = target / REDRAW_FACTOR
-                new, fp = _floor(fam, slot, val, true_bench, op, duration_s, seed, goal, refit)
+                new, fp, lo = _floor(fam, slot, val, lo, true_bench, op, duration_s, seed, goal, refit)
                 if new != val:
-                    enlarged = True
-                    val = new
-                    aug_e = np.zeros(N_AUG)
-                    aug_e[slot] = val
-                    imp = _imprint(true_bench, op, duration_s, seed, aug_e, ref)
+                    enlarged, val, imp = True, new, _imprint_of(lo, ref)
                 sized = fp >= goal * 0.9
             if sized:
                 break
