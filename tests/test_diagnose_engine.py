@@ -237,3 +237,17 @@ def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_test
     d = Engine(NOM, NOM.prepare(rec), families=fams).run()
     assert d.effect == "series_resistance"
     assert d.aliases[0]["indistinguishable_from"] == ["membrane_nonlinear_elasticity"]
+
+
+def test_at_bound_is_judged_on_the_parameter_s_own_range():
+    """A valve conductance of 8.9e-9 inside [2e-9, 5e-8] is not at a bound (np.isclose's absolute 1e-8
+    tolerance said it was); the bounds themselves, and a millionth of the range from them, are."""
+    from verify.diagnose.engine import at_bound
+
+    valve_c = Param("valve_C", "m^3/(s Pa)", 1e-8, 2e-9, 5e-8, "valve conductance", 1e-9)
+    assert not at_bound(8.87e-9, valve_c)
+    assert not at_bound(2.1e-9, valve_c)
+    assert at_bound(2e-9, valve_c) and at_bound(5e-8, valve_c)
+    assert at_bound(5e-8 - 1e-15, valve_c)
+    area = Param("area", "in^2", 0.03, 0.015, 0.048, "orifice area", 0.001)
+    assert not at_bound(0.0286, area) and at_bound(0.048, area)

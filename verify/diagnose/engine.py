@@ -556,8 +556,15 @@ def _param_table(f: Fit, nominal_params: list[Param]) -> dict:
     units = {p.name: p.unit for p in nominal_params}
     for n, p in zip(f.names, f.params):
         out[n] = {"value": f.theta[n], "sigma": f.sigma[n], "unit": units.get(n, p.unit), "description": p.description,
-                  "at_bound": bool(np.isclose(f.theta[n], p.lower) or np.isclose(f.theta[n], p.upper))}
+                  "at_bound": at_bound(f.theta[n], p)}
     return out
+
+
+def at_bound(value: float, p: Param) -> bool:
+    """Whether a fitted value sits on one of its bounds, to a millionth of its range (an absolute
+    tolerance would call every parameter of order 1e-9, a valve conductance, at its bound)."""
+    tol = 1e-6 * (p.upper - p.lower)
+    return bool(abs(value - p.lower) <= tol or abs(p.upper - value) <= tol)
 
 
 def load_threshold(nominal: NominalModel) -> dict:
