@@ -61,7 +61,7 @@ def build(ctx) -> str:
                                               "enlarged": 0})
         f["cases"] += 1
         f["right"] += bool(r["correct"])
-        f["enlarged"] += bool(r.get("footprint_enlarged"))  # rows of a run before the synth's floor: not
+        f["enlarged"] += bool(r.get("footprint_enlarged"))  # no key: a row from before the floor, not enlarged
         if not r["correct"]:
             f["missed as"].append(r["named"])
     table = [{"family": f["family"], "named first": f"{f['right']}/{f['cases']}",
