@@ -251,3 +251,22 @@ def test_at_bound_is_judged_on_the_parameter_s_own_range():
     assert at_bound(5e-8 - 1e-15, valve_c)
     area = Param("area", "in^2", 0.03, 0.015, 0.048, "orifice area", 0.001)
     assert not at_bound(0.0286, area) and at_bound(0.048, area)
+def test_the_ridge_profile_discounts_a_parameter_error_only_as_far_as_the_training_allows():
+    """Profile.outside: with no prior it is the free projection; with the training's precision a held-out
+    residual along a parameter's column is discounted when it is within that parameter's sigma and kept
+    when it is many sigma beyond it."""
+    from verify.diagnose.engine import Profile, _outside
+
+    rng = np.random.default_rng(3)
+    a = np.linalg.qr(rng.normal(size=(150, 2)))[0]  # two unit-norm columns
+    ok, sc = np.ones(150, bool), np.full(150, 10.0)  # z = 10 x (J-space): one coefficient unit = 10 z-units
+    x = 3.0 * a[:, 0] + 0.01 * rng.normal(size=150)
+    free = _outside(a, x)
+    assert np.allclose(Profile(a, None).outside(x, ok, sc), free)
+    assert np.allclose(Profile(a, np.zeros((2, 2))).outside(x, ok, sc), free, atol=1e-9)
+    # the training allows 3 coefficient units (sigma 3): most of the residual is a calibration error
+    within = Profile(a, np.diag([1 / 3.0 ** 2, 1.0])).outside(x, ok, sc)
+    assert within @ within < 0.01 * (x @ x)
+    # it allows 0.03 (sigma 0.03, the move is 100 sigma): the residual is kept, as an effect would be
+    beyond = Profile(a, np.diag([1 / 0.03 ** 2, 1.0])).outside(x, ok, sc)
+    assert beyond @ beyond > 0.5 * (x @ x)

@@ -110,7 +110,9 @@ def case_row(r: dict) -> dict:
             "duration_s": r["truth"]["duration_s"], "operating_redraws": r["truth"].get("operating_redraws", 0),
             "footprint_enlarged": bool(r["truth"].get("footprint_enlarged", False)),
             "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
-                         if ok and eff != "none" else None)}
+                         if ok and eff != "none" else None),
+            "ranking": r.get("ranking"), "unexplained": r.get("unexplained"),
+            "truth_parameters": r["truth"].get("parameters")}
 
 
 ROW_KEYS = ("effect", "seed", "named", "correct", "size_rel_noise", "param_ok")

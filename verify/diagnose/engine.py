@@ -66,6 +66,7 @@ class Fit:
     n_res: int
     nfev: int
     metrics: dict = field(default_factory=dict)
+    cov: np.ndarray | None = None  # parameter covariance (theta units, order of ``names``), inflated as sigma
 
     @property
     def k(self) -> int:
@@ -161,14 +162,17 @@ class Engine:
         m, k = sol.fun.size, sol.x.size
         s2 = 2.0 * sol.cost / max(m - k, 1)
         tau = self._corr_time(resid)
+        scales = np.array([p.scale for p in params])
         try:
             cov = np.linalg.pinv(sol.jac.T @ sol.jac) * s2 * tau
             sd = np.sqrt(np.maximum(np.diag(cov), 0.0))
+            cov_theta = cov * np.outer(scales, scales)
         except np.linalg.LinAlgError:
             sd = np.full(k, np.nan)
+            cov_theta = None
         sigma = {n: float(s * p.scale) for n, s, p in zip(names, sd, params)}
         f = Fit(augs=augs, names=names, params=params, theta=theta, sigma=sigma, pred=pred, resid=resid,
-                cost=float(sol.cost), n_res=m, nfev=int(sol.nfev))
+                cost=float(sol.cost), n_res=m, nfev=int(sol.nfev), cov=cov_theta)
         f.metrics = self.metrics(f)
         return f
 
@@ -180,7 +184,7 @@ class Engine:
         resid = {ch: pred[ch] - self.data.outputs[ch] for ch in self.nominal.outputs}
         f = Fit(augs=augs, names=list(like.names) if like else [], params=list(like.params) if like else [],
                 theta=dict(theta), sigma={}, pred=pred, resid=resid, cost=like.cost if like else 1.0,
-                n_res=like.n_res if like else 1, nfev=0)
+                n_res=like.n_res if like else 1, nfev=0, cov=like.cov if like else None)
         f.metrics = self.metrics(f)
         return f
 
@@ -267,16 +271,18 @@ class Engine:
         out["bic"] = float(n_eff * np.log(mse_train) + len(f.names) * np.log(n_eff))
         return out
 
-    def profile_basis(self, f: Fit) -> np.ndarray:
+    def profile_basis(self, f: Fit) -> "Profile":
         """How the held-out beat-averaged residual moves with each of the fit's parameters: one column
-        per parameter (finite differences of the replay at the fit, each column of unit norm).
+        per parameter (finite differences of the replay at the fit, each column of unit norm), and the
+        training's own uncertainty of those parameters as a prior on the columns' coefficients.
 
         Nothing is fitted on the held-out beats: the columns come from the model alone, and
-        ``compare`` only discounts the part of a residual they span.
+        ``compare`` only discounts the part of a residual a change of the parameters *as large as the
+        training allows* explains (a ridge, ``Profile.outside``).
         """
         v0 = f.metrics["heldout_binned"]
-        cols = []
-        for name, p in zip(f.names, f.params):
+        cols, moves, idx = [], [], []
+        for i, (name, p) in enumerate(zip(f.names, f.params)):
             theta = dict(f.theta)
             step = max(1e-3 * abs(theta[name]), 1e-3 * p.scale)
             theta[name] = theta[name] + step if theta[name] + step <= p.upper else theta[name] - step
@@ -284,7 +290,15 @@ class Engine:
             norm = np.sqrt(np.nansum(col ** 2))
             if norm > 0:
                 cols.append(col / norm)
-        return np.array(cols).T if cols else np.zeros((v0.size, 0))
+                moves.append((theta[name] - f.theta[name]) / norm)  # parameter change per unit coefficient
+                idx.append(i)
+        a = np.array(cols).T if cols else np.zeros((v0.size, 0))
+        prec = None
+        if idx and f.cov is not None and np.all(np.isfinite(f.cov)):
+            d = np.array(moves)
+            cov_c = f.cov[np.ix_(idx, idx)] / np.outer(d, d)  # covariance of the coefficients
+            prec = np.linalg.pinv(cov_c, rcond=1e-12, hermitian=True)
+        return Profile(a, prec)
 
     # ---------------------------------------------------------------- comparison
     def compare(self, base: Fit, cand: Fit, basis: np.ndarray | None = None) -> dict:
@@ -299,14 +313,17 @@ class Engine:
             # Profiled: only the held-out structure a small change of the base's own parameters could not
             # explain counts, for base and candidate alike (a calibration error is not an effect).
             vb, vc = mb["heldout_binned"], mc["heldout_binned"]
-            ok = np.isfinite(vb) & np.isfinite(vc) & np.all(np.isfinite(basis), axis=1)
-            xb, xc = _outside(basis[ok], vb[ok]), _outside(basis[ok], vc[ok])
+            sc = self._z_scale(base)
+            ok = np.isfinite(vb) & np.isfinite(vc) & np.isfinite(sc) & np.all(np.isfinite(basis.a), axis=1)
+            xb, xc = basis.outside(vb, ok, sc), basis.outside(vc, ok, sc)
             jb, jc = float(xb @ xb), float(xc @ xc)
             imp = (jb - jc) / max(jb, mb["J_floor"]) if max(jb, mb["J_floor"]) > 0 else 0.0
             out["J_profiled"] = jc
         imp_raw = 1.0 - mc["J_raw"] / mb["J_raw"] if mb["J_raw"] > 0 else 0.0
         d_bic = mc["bic"] - mb["bic"]
-        sig = bool(imp > self.threshold["heldout_improvement"] and imp_raw > 0.0 and d_bic < 0.0)
+        ic = self.nominal.naming_ic
+        d_ic = mc[ic] - mb[ic]
+        sig = bool(imp > self.threshold["heldout_improvement"] and imp_raw > 0.0 and d_ic < 0.0)
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
         return out
@@ -455,17 +472,20 @@ class Engine:
         that no small change of the fit's parameters explains (``profile_basis``), the channels
         whitened by their standard errors together. ``basis``: ``profile_basis(f)`` if already taken."""
         basis = self.profile_basis(f) if basis is None else basis
-        se = f.metrics["heldout_binned_se"]
-        reps = np.repeat([self.norm[ch] * np.sqrt(NBINS) for ch in f.resid], NBINS)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            sc = reps / se  # J-space -> z-space (m / se) for the residual and the basis columns alike
+        sc = self._z_scale(f)
         z = f.metrics["heldout_binned"] * sc
-        ok = np.isfinite(z) & np.isfinite(sc) & np.all(np.isfinite(basis), axis=1)
+        ok = np.isfinite(z) & np.isfinite(sc) & np.all(np.isfinite(basis.a), axis=1)
         r = np.full(z.size, np.nan)
-        r[ok] = _outside(basis[ok] * sc[ok, None], z[ok])
+        r[ok] = basis.outside(f.metrics["heldout_binned"], ok, sc) * sc[ok]
         with np.errstate(invalid="ignore"):
             return {ch: float(np.nanmean(r[k * NBINS:(k + 1) * NBINS] ** 2)) if np.any(ok[k * NBINS:(k + 1) * NBINS])
                     else float("nan") for k, ch in enumerate(f.resid)}
+
+    def _z_scale(self, f: Fit) -> np.ndarray:
+        """Per held-out bin, J-space (``heldout_binned``) -> z-space (mean / its standard error)."""
+        reps = np.repeat([self.norm[ch] * np.sqrt(NBINS) for ch in f.resid], NBINS)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return reps / f.metrics["heldout_binned_se"]
 
     def _unexplained(self, final: Fit, located: dict, prof: dict | None) -> dict | None:
         """Channels whose held-out chi2 per bin (``prof``: profiled, when given) exceeds the threshold."""
@@ -513,6 +533,36 @@ class Engine:
         arr["phase_input_mean"] = qm
         arr["input_name"] = u_name
         return arr
+
+
+@dataclass
+class Profile:
+    """Columns ``a`` (held-out binned residual per unit coefficient) and ``prec``, the precision of the
+    coefficients the training allows (None: no prior, a free projection)."""
+
+    a: np.ndarray
+    prec: np.ndarray | None = None
+
+    def outside(self, x: np.ndarray, ok: np.ndarray, sc: np.ndarray) -> np.ndarray:
+        """The part of ``x[ok]`` (J-space) that no coefficient change the training allows explains: ridge least
+        squares in z-space (``sc``), min |sc (x - a c)|^2 + c' prec c, the residual returned in J-space.
+
+        CHOICE (session 7): the prior is the training fit's own covariance (sigma as reported, inflated by the
+        residual's correlation time). A free projection lets a held-out-only recalibration far outside what
+        the training beats allow mimic an effect (valve_hysteresis 6100: a dead-band shift)."""
+        a, xo = self.a[ok], x[ok]
+        if not a.shape[1]:
+            return xo
+        if self.prec is None:
+            return _outside(a, xo)
+        b = a * sc[ok, None]
+        lhs = b.T @ b + self.prec
+        c = np.linalg.lstsq(lhs, b.T @ (xo * sc[ok]), rcond=1e-12)[0]
+        return xo - a @ c
+
+    @property
+    def shape(self) -> tuple:
+        return self.a.shape
 
 
 def _outside(a: np.ndarray, x: np.ndarray) -> np.ndarray:
