@@ -374,3 +374,21 @@ def test_benchmark_score_of_a_bad_log_exits_2_naming_the_file(tmp_path):
     p = subprocess.run([sys.executable, "-m", "verify.benchmarks.diagnose_chamber", "--score", str(log)],
                        capture_output=True, text=True)
     assert p.returncode == 2 and str(log) in p.stderr and "row 1" in p.stderr and not p.stdout
+
+
+def test_benchmark_rows_keep_a_compact_first_step_ranking():
+    """The log keeps every candidate's test figures and fitted values (4 significant digits) so a case can be
+    re-scored under another threshold or naming test; a result without a ranking logs none."""
+    from verify.benchmarks.diagnose_chamber import case_row, compact_ranking
+
+    rank = [{"key": "air_leak", "heldout_improvement_pct": 12.3456789, "delta_bic": -3.21098, "significant": True,
+             "aliases": ["pneumatic_line"], "parameters": {"leak_C": {"value": 5.216340560e-10, "sigma": 1e-11}}}]
+    c = compact_ranking(rank)
+    assert c == [{"key": "air_leak", "heldout_improvement_pct": 12.35, "delta_bic": -3.211, "significant": True,
+                  "aliases": ["pneumatic_line"], "parameters": {"leak_C": 5.216e-10}}]
+    res = {"effect": "air_leak", "seed": 1, "named": "air_leak", "effects": ["air_leak"], "timing_s": 1.0,
+           "parameters": {"final": {}}, "ranking": rank, "unexplained": [],
+           "truth": {"effect": "air_leak", "size_rel_noise": 0.4, "duration_s": 20.0, "parameters": {"leak_C": 5e-10}}}
+    row = case_row(res)
+    assert row["ranking"] == c and row["truth_parameters"] == {"leak_C": 5e-10}
+    assert case_row(dict(res, ranking=None))["ranking"] is None

@@ -255,13 +255,13 @@ def test_the_ridge_profile_discounts_a_parameter_error_only_as_far_as_the_traini
     """Profile.outside: with no prior it is the free projection; with the training's precision a held-out
     residual along a parameter's column is discounted when it is within that parameter's sigma and kept
     when it is many sigma beyond it."""
-    from verify.diagnose.engine import Profile, _outside
+    from verify.diagnose.engine import Profile
 
     rng = np.random.default_rng(3)
     a = np.linalg.qr(rng.normal(size=(150, 2)))[0]  # two unit-norm columns
     ok, sc = np.ones(150, bool), np.full(150, 10.0)  # z = 10 x (J-space): one coefficient unit = 10 z-units
     x = 3.0 * a[:, 0] + 0.01 * rng.normal(size=150)
-    free = _outside(a, x)
+    free = x - a @ np.linalg.lstsq(a, x, rcond=None)[0]
     assert np.allclose(Profile(a, None).outside(x, ok, sc), free)
     assert np.allclose(Profile(a, np.zeros((2, 2))).outside(x, ok, sc), free, atol=1e-9)
     # the training allows 3 coefficient units (sigma 3): most of the residual is a calibration error

@@ -111,8 +111,22 @@ def case_row(r: dict) -> dict:
             "footprint_enlarged": bool(r["truth"].get("footprint_enlarged", False)),
             "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
                          if ok and eff != "none" else None),
-            "ranking": r.get("ranking"), "unexplained": r.get("unexplained"),
+            "ranking": compact_ranking(r.get("ranking")), "unexplained": r.get("unexplained"),
             "truth_parameters": r["truth"].get("parameters")}
+
+
+def compact_ranking(ranking: list[dict] | None) -> list[dict] | None:
+    """A case's first-step ranking as the log keeps it: per candidate its held-out improvements, the
+    information criteria, its aliases and fitted effect parameters (values), numbers to 4 significant
+    digits. Enough to re-score the first name under another threshold or naming test without re-running."""
+    if ranking is None:
+        return None
+
+    def g(x):
+        return float(f"{x:.4g}") if isinstance(x, float) else x
+
+    return [{k: ({p: g(v["value"]) for p, v in val.items()} if k == "parameters" else g(val))
+             for k, val in row.items()} for row in ranking]
 
 
 ROW_KEYS = ("effect", "seed", "named", "correct", "size_rel_noise", "param_ok")

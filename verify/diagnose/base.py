@@ -110,8 +110,6 @@ class NominalModel(ABC):
     # could explain (engine.Engine.compare); for a nominal whose calibration error, not its noise,
     # sets what a family buys on recordings without an effect
     profile_heldout: ClassVar[bool] = False
-    # the information criterion a named family must lower on the training beats ("bic" or "aic")
-    naming_ic: ClassVar[str] = "bic"
 
     @abstractmethod
     def prepare(self, recording: Any) -> Prepared:

@@ -30,9 +30,8 @@ SEED0 = 5000
 
 
 def would_pass_other_tests(row: dict) -> bool:
-    """A ranking row's candidate passes the naming tests other than the threshold (engine.compare): a lower
-    information criterion (Chamber.naming_ic) on the training beats and a lower raw held-out error."""
-    return bool(row[f"delta_{Chamber.naming_ic}"] < 0.0 and row["heldout_improvement_raw_pct"] > 0.0)
+    """A ranking row's candidate passes the naming tests other than the threshold (engine.compare)."""
+    return bool(row["delta_bic"] < 0.0 and row["heldout_improvement_raw_pct"] > 0.0)
 
 
 def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]:
@@ -78,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
            f"{SEED0}-{SEED0 + args.n - 1}: random set points, pump and orifice, (estimate) parameters perturbed, "
            f"sensor noise and DAQ, RK4 x4 per tick); every chamber family fitted on the training beats, held-out "
            f"improvements profiled over the calibration's parameters within the training's uncertainty. Largest "
-           f"held-out improvement bought without an effect by a family that also lowered the {Chamber.naming_ic.upper()} and the raw held-out error: "
+           f"held-out improvement bought without an effect by a family that also lowered the BIC and the raw "
+           f"held-out error: "
            f"{100 * gated.max():.2f} % ({n_gated} of {args.n} records had such a family); by any family: "
            f"{100 * imps.max():.2f} % (median {100 * np.median(imps):.2f} %); threshold = max({FLOOR:.0%}, {MARGIN} "
            f"x the first) = {100 * thr:.2f} %. Unexplained: the final model's held-out chi2 per phase bin, "

@@ -271,7 +271,7 @@ class Engine:
         out["bic"] = float(n_eff * np.log(mse_train) + len(f.names) * np.log(n_eff))
         return out
 
-    def profile_basis(self, f: Fit) -> "Profile":
+    def profile_basis(self, f: Fit) -> Profile:
         """How the held-out beat-averaged residual moves with each of the fit's parameters: one column
         per parameter (finite differences of the replay at the fit, each column of unit norm), and the
         training's own uncertainty of those parameters as a prior on the columns' coefficients.
@@ -301,7 +301,7 @@ class Engine:
         return Profile(a, prec)
 
     # ---------------------------------------------------------------- comparison
-    def compare(self, base: Fit, cand: Fit, basis: np.ndarray | None = None) -> dict:
+    def compare(self, base: Fit, cand: Fit, basis: Profile | None = None) -> dict:
         """A candidate against the base on the held-out beats; ``basis`` (``profile_basis(base)``) profiles."""
         mb, mc = base.metrics, cand.metrics
         # Fraction of the base's beat-averaged residual power removed; power below the noise floor of a
@@ -310,8 +310,8 @@ class Engine:
         imp = (mb["J_struct"] - mc["J_struct"]) / denom if denom > 0 else 0.0
         out = {"heldout_improvement_unprofiled": float(imp)}
         if basis is not None:
-            # Profiled: only the held-out structure a small change of the base's own parameters could not
-            # explain counts, for base and candidate alike (a calibration error is not an effect).
+            # Profiled: only the held-out structure no change of the base's own parameters that the training
+            # allows could explain counts, for base and candidate alike (a calibration error is not an effect).
             vb, vc = mb["heldout_binned"], mc["heldout_binned"]
             sc = self._z_scale(base)
             ok = np.isfinite(vb) & np.isfinite(vc) & np.isfinite(sc) & np.all(np.isfinite(basis.a), axis=1)
@@ -321,9 +321,7 @@ class Engine:
             out["J_profiled"] = jc
         imp_raw = 1.0 - mc["J_raw"] / mb["J_raw"] if mb["J_raw"] > 0 else 0.0
         d_bic = mc["bic"] - mb["bic"]
-        ic = self.nominal.naming_ic
-        d_ic = mc[ic] - mb[ic]
-        sig = bool(imp > self.threshold["heldout_improvement"] and imp_raw > 0.0 and d_ic < 0.0)
+        sig = bool(imp > self.threshold["heldout_improvement"] and imp_raw > 0.0 and d_bic < 0.0)
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
         return out
@@ -467,9 +465,9 @@ class Engine:
                     groups[b.key].append(a.key)
         return groups
 
-    def profiled_chi2(self, f: Fit, basis: np.ndarray | None = None) -> dict[str, float]:
+    def profiled_chi2(self, f: Fit, basis: Profile | None = None) -> dict[str, float]:
         """Per channel, the held-out chi-square per phase bin of the part of the beat-averaged residual
-        that no small change of the fit's parameters explains (``profile_basis``), the channels
+        that no change of the fit's parameters the training allows explains (``profile_basis``), the channels
         whitened by their standard errors together. ``basis``: ``profile_basis(f)`` if already taken."""
         basis = self.profile_basis(f) if basis is None else basis
         sc = self._z_scale(f)
@@ -553,23 +551,15 @@ class Profile:
         a, xo = self.a[ok], x[ok]
         if not a.shape[1]:
             return xo
-        if self.prec is None:
-            return _outside(a, xo)
         b = a * sc[ok, None]
-        lhs = b.T @ b + self.prec
-        c = np.linalg.lstsq(lhs, b.T @ (xo * sc[ok]), rcond=1e-12)[0]
+        if self.prec is None:  # the free projection, in z-space as the ridge
+            return xo - a @ np.linalg.lstsq(b, xo * sc[ok], rcond=1e-8)[0]
+        c = np.linalg.lstsq(b.T @ b + self.prec, b.T @ (xo * sc[ok]), rcond=1e-12)[0]
         return xo - a @ c
 
     @property
     def shape(self) -> tuple:
         return self.a.shape
-
-
-def _outside(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """The part of x that no combination of a's columns explains (least squares)."""
-    if not a.shape[1]:
-        return x
-    return x - a @ np.linalg.lstsq(a, x, rcond=1e-8)[0]
 
 
 def _mask(n: int, windows) -> np.ndarray:

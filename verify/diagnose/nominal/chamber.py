@@ -220,10 +220,6 @@ class Chamber(NominalModel):
     # training beats leave (a 1.6 % error in C alone gives a held-out chi2 of 30 where the truth gives 1.4),
     # so unprofiled, any family's refit buys up to 20 % on recordings without an effect by moving them.
     profile_heldout = True
-    # CHOICE (session 7): AIC, not BIC. An effect the calibration half absorbs on the training beats is told
-    # by the held-out beats, profiled within the training's uncertainty; a BIC penalty of log(n_eff) ~ 7 per
-    # parameter on the training fit turned down supply_droop 3302 (held-out +11.6 %, dAIC -2.9, dBIC +2.3).
-    naming_ic = "aic"
     max_nfev = 20  # least-squares iterations per fit (each start is close: the bench values or the last fit)
 
     def prepare(self, recording) -> Prepared:
