@@ -192,7 +192,7 @@ def test_profiled_comparison_discounts_a_calibration_error_but_keeps_a_planted_e
     off = dict(fitted.theta, R_mmHg_s_per_mL=1.005 * fitted.theta["R_mmHg_s_per_mL"])
     base = eng.evaluate(off, [], like=fitted)
     basis = eng.profile_basis(base)
-    assert basis.shape[1] == len(fitted.names)
+    assert basis.a.shape[1] == len(fitted.names)
     cmp = eng.compare(base, fitted, basis)
     assert cmp["heldout_improvement_unprofiled"] > 0.05
     assert abs(cmp["heldout_improvement"]) < 0.1 * cmp["heldout_improvement_unprofiled"]

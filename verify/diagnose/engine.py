@@ -557,10 +557,6 @@ class Profile:
         c = np.linalg.lstsq(b.T @ b + self.prec, b.T @ (xo * sc[ok]), rcond=1e-12)[0]
         return xo - a @ c
 
-    @property
-    def shape(self) -> tuple:
-        return self.a.shape
-
 
 def _mask(n: int, windows) -> np.ndarray:
     m = np.zeros(n, dtype=bool)
