@@ -251,6 +251,8 @@ def test_at_bound_is_judged_on_the_parameter_s_own_range():
     assert at_bound(5e-8 - 1e-15, valve_c)
     area = Param("area", "in^2", 0.03, 0.015, 0.048, "orifice area", 0.001)
     assert not at_bound(0.0286, area) and at_bound(0.048, area)
+
+
 def test_the_ridge_profile_discounts_a_parameter_error_only_as_far_as_the_training_allows():
     """Profile.outside: with no prior it is the free projection; with the training's precision a held-out
     residual along a parameter's column is discounted when it is within that parameter's sigma and kept
