@@ -170,16 +170,16 @@ def gas_volume_m3(w_mm: float, prm: np.ndarray, aug: np.ndarray) -> float:
 
 
 @njit(cache=True, inline='always')
-def air_mass_flow_kg_s(pa_Pa: float, spool_mV: float, prm: np.ndarray, aug: np.ndarray) -> float:
-    """Net air mass flow into the chamber: valve supply + valve exhaust + relief (+ air_leak)."""
+def air_mass_flow_open_kg_s(pa_Pa: float, s_sup: float, s_exh: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """Net air mass flow into the chamber at the valve's supply and exhaust openings (0..1):
+    valve supply + valve exhaust + relief (+ air_leak). Linear in each opening, except through
+    supply_droop (the supply pressure sags with ``s_sup``)."""
     c, b, kr, ib = prm[P_VALVE_C], prm[P_VALVE_B], prm[P_VALVE_K], prm[P_INV_1MB]
     patm = prm[P_P_ATM_Pa]
     m = 0.0
-    s_sup = supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN])
     if s_sup > 0.0:
         p_sup = patm + (prm[P_SUPPLY_Pa] - patm) * (1.0 - aug[A_SUPPLY_DROOP_REL] * s_sup)
         m += iso6358_kg_s(p_sup, pa_Pa, c * s_sup, b, kr, ib)
-    s_exh = exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN])
     if s_exh > 0.0:
         m -= iso6358_kg_s(pa_Pa, prm[P_EXHAUST_Pa], c * s_exh * (1.0 + aug[A_EXHAUST_C_REL]), b, kr, ib)
     s_rel = relief_opening(pa_Pa - patm, prm[P_RELIEF_OPEN_Pa], prm[P_RELIEF_SPAN_Pa])
@@ -188,6 +188,13 @@ def air_mass_flow_kg_s(pa_Pa: float, spool_mV: float, prm: np.ndarray, aug: np.n
     if aug[A_AIR_LEAK_C] != 0.0:
         m -= iso6358_kg_s(pa_Pa, patm, aug[A_AIR_LEAK_C], b, kr, ib)
     return m
+
+
+@njit(cache=True, inline='always')
+def air_mass_flow_kg_s(pa_Pa: float, spool_mV: float, prm: np.ndarray, aug: np.ndarray) -> float:
+    """Net air mass flow into the chamber at spool position ``spool_mV`` (``air_mass_flow_open_kg_s``)."""
+    return air_mass_flow_open_kg_s(pa_Pa, supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN]),
+                                   exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN]), prm, aug)
 
 
 @njit(cache=True, inline='always')
@@ -261,13 +268,14 @@ def elastic_stiffness_Pa_per_mm(w_mm: float, prm: np.ndarray, aug: np.ndarray) -
 
 
 @njit(cache=True, inline='always')
-def volume_and_gas_balance(w_mm: float, pa_Pa: float, dvm_dt_m3s: float, spool_mV: float, prm: np.ndarray,
-                           aug: np.ndarray, dx: np.ndarray) -> None:
+def volume_and_gas_balance(w_mm: float, pa_Pa: float, dvm_dt_m3s: float, s_sup: float, s_exh: float,
+                           prm: np.ndarray, aug: np.ndarray, dx: np.ndarray) -> None:
     """``dx[X_W_mm]`` and ``dx[X_PA_Pa]`` from the membrane's volume rate (no trapped air): the
     volume balance and the air chamber's gas law, shared by ``rhs`` and ``rhs_nominal``."""
     dx[X_W_mm] = dvm_dt_m3s / dvm_dw_m3_per_mm(w_mm, prm)
     va = gas_volume_m3(w_mm, prm, aug)
-    dx[X_PA_Pa] = gas_dp_dt(pa_Pa, va, air_mass_flow_kg_s(pa_Pa, spool_mV, prm, aug), -dvm_dt_m3s, prm, aug)
+    dx[X_PA_Pa] = gas_dp_dt(pa_Pa, va, air_mass_flow_open_kg_s(pa_Pa, s_sup, s_exh, prm, aug), -dvm_dt_m3s, prm,
+                            aug)
 
 
 @njit(cache=True, inline='always')
@@ -277,6 +285,17 @@ def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.nda
 
     The spool position and the pump flow at ``t_s`` are given (the integrator knows them exactly).
     """
+    rhs_open(x, supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN]),
+             exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN]), q_in_m3s, prm, aug, dx)
+
+
+@njit(cache=True, inline='always')
+def rhs_open(x: np.ndarray, s_sup: float, s_exh: float, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray,
+             dx: np.ndarray) -> None:
+    """``rhs`` at the valve's supply and exhaust openings (0..1) instead of the spool position.
+
+    Affine in the air mass flow, so (without supply_droop) affine in each opening: a replay can pass
+    openings averaged over a step's spool motion and get the average of the right-hand sides."""
     w = x[X_W_mm]
     pa = x[X_PA_Pa]
     p_f = pa - prm[P_P_ATM_Pa] + elastic_pressure_Pa(w, prm, aug)
@@ -287,13 +306,13 @@ def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.nda
     else:
         q_out = orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug)
     if aug[A_TRAPPED_AIR_m3] == 0.0:
-        volume_and_gas_balance(w, pa, q_in_m3s - q_out, spool_mV, prm, aug, dx)
+        volume_and_gas_balance(w, pa, q_in_m3s - q_out, s_sup, s_exh, prm, aug, dx)
     else:
         # trapped_air: an isothermal bubble V_b = V_b0 P_atm / (P_atm + P_f) in the hydraulic side, so
         # Vm'(w) dw/dt - dV_b/dP_f dP_f/dt = Q_in - Q_out with dP_f/dt = dP_a/dt + p_el'(w) dw/dt and
         # dP_a/dt = a + b dw/dt (gas law): solved for dw/dt (the bubble adds compliance).
         va = gas_volume_m3(w, prm, aug)
-        m_dot = air_mass_flow_kg_s(pa, spool_mV, prm, aug)
+        m_dot = air_mass_flow_open_kg_s(pa, s_sup, s_exh, prm, aug)
         d_vm = dvm_dw_m3_per_mm(w, prm)
         n = 1.0 + aug[A_GAS_N_MINUS_1]
         a_pa = n * prm[P_RT] * m_dot / va
@@ -329,8 +348,9 @@ def rhs_nominal(x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.ndarray
     w = x[X_W_mm]
     pa = x[X_PA_Pa]
     p_f = pa - prm[P_P_ATM_Pa] + elastic_pressure_Pa(w, prm, aug)
-    volume_and_gas_balance(w, pa, q_in_m3s - orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug), spool_mV, prm,
-                           aug, dx)
+    volume_and_gas_balance(w, pa, q_in_m3s - orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug),
+                           supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN]),
+                           exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN]), prm, aug, dx)
 
 
 @njit(cache=True)

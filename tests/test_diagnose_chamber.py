@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from ref.plant_params import (A_EXHAUST_C_REL, A_INERTANCE_Pa_s2_per_m3, A_SUPPLY_DROOP_REL, A_TRAPPED_AIR_m3,
+                              A_VISCO_Pa_s_per_m3)
 from ref.recording import Recording
 from verify.cli import main
 from verify.diagnose.base import augmentation_classes
@@ -53,6 +56,36 @@ def test_a_clearly_sized_effect_is_named_and_its_parameter_found():
     assert d.effect == "series_resistance"
     true = syn.truth["parameters"]["R_s_Pa_s_per_m3"]
     assert abs(d.parameters["final"]["series_resistance.R_s_Pa_s_per_m3"]["value"] / true - 1) < 0.2
+
+
+@pytest.mark.parametrize("slots", [{}, {A_TRAPPED_AIR_m3: 5e-6, A_EXHAUST_C_REL: 0.2},
+                                   {A_INERTANCE_Pa_s2_per_m3: 3e6, A_VISCO_Pa_s_per_m3: 2e5}])
+def test_replay_at_mean_valve_openings_is_the_replay_of_every_spool_sub_point(slots):
+    # Without supply_droop the replay passes each step's openings averaged over its spool sub-points
+    # to one rhs; a droop of 1e-300 (no physical change) forces the rhs of every sub-point instead.
+    syn = synthesize("none", 23, 8.0)
+    nom, data = _prepared(syn)
+    theta = {p.name: p.init for p in nom.parameters(data)}
+    wins = nom.windows(data, range(data.beat_starts.size - 1))
+
+    class WithSlots(Chamber):
+        droop = 0.0
+
+        def plant_vectors(self, theta, data, augmentations, ctx):
+            prm, aug = super().plant_vectors(theta, data, augmentations, ctx)
+            for k, v in slots.items():
+                aug[k] = v
+            aug[A_SUPPLY_DROOP_REL] = self.droop
+            return prm, aug
+
+    fast = WithSlots().predict(theta, data, [], wins)
+    slow_nom = WithSlots()
+    slow_nom.droop = 1e-300
+    slow = slow_nom.predict(theta, data, [], wins)
+    for ch in ("p_fluid_mmHg", "p_air_mmHg", "w_mm"):
+        ok = np.isfinite(slow[ch])
+        assert ok.sum() > 1000 and np.array_equal(ok, np.isfinite(fast[ch]))
+        assert np.max(np.abs(fast[ch][ok] - slow[ch][ok])) < 1e-9 * np.max(np.abs(slow[ch][ok])), ch
 
 
 def test_chamber_families_apply_only_to_the_chamber_and_lumped_ones_not_to_it():

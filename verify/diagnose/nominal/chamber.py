@@ -36,13 +36,14 @@ from verify.diagnose.base import Augmentation, HookContext, NominalModel, Param,
 
 
 from ref.plant import (NX, X_PA_Pa, X_QOUT_m3s, X_W_mm, fluid_pressure_Pa, membrane_dp_Pa,
-                       quasi_static_outflow_m3s, rhs)
+                       quasi_static_outflow_m3s, rhs, rhs_open)
 from ref.plant_params import (A_GAIN_REL_AIR, A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_INERTANCE_Pa_s2_per_m3,
                               A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_LAG_TAU_FLUID_s, A_OFFSET_AIR_mmHg,
                               A_OFFSET_DEFL_mm, A_OFFSET_FLUID_mmHg, A_PNEU_DELAY_s, A_SERIES_R_Pa_s_per_m3,
-                              A_SKEW_AIR_s, A_SKEW_DEFL_s, A_SKEW_FLUID_s, A_VALVE_BACKLASH_mV, N_AUG,
-                              P_DB_HI_mV, P_DB_LO_mV, P_INV_EXH_SPAN, P_INV_SUP_SPAN, P_K_EL_Pa_per_mm,
+                              A_SKEW_AIR_s, A_SKEW_DEFL_s, A_SKEW_FLUID_s, A_SUPPLY_DROOP_REL, A_VALVE_BACKLASH_mV,
+                              N_AUG, P_DB_HI_mV, P_DB_LO_mV, P_INV_EXH_SPAN, P_INV_SUP_SPAN, P_K_EL_Pa_per_mm,
                               P_P_ATM_Pa, P_U_MAX_mV, P_VA0_m3, P_VALVE_C, P_VM_C1, pack_plant, set_orifice_area)
+from ref.valve import exhaust_opening, supply_opening
 
 PF, PA, W, DP = "p_fluid_mmHg", "p_air_mmHg", "w_mm", "dp_membrane_mmHg"
 Q, U = "q_in_mLs", "u_valve_mV"
@@ -118,6 +119,19 @@ def _stage(x, spool, i, q, prm, aug, f, tmp, n_int):  # pragma: no cover
 
 
 @njit(cache=True, nogil=True)
+def _mean_openings(spool, n, prm, s_sup, s_exh):  # pragma: no cover
+    """Each step's supply and exhaust openings averaged over its spool sub-points."""
+    for i in range(n):
+        a = 0.0
+        e = 0.0
+        for k in range(NS):
+            a += supply_opening(spool[i, k], prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN])
+            e += exhaust_opening(spool[i, k], prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN])
+        s_sup[i] = a / NS
+        s_exh[i] = e / NS
+
+
+@njit(cache=True, nogil=True)
 def _replay(q_m3s, u_raw, t0_s, w0, pa0_Pa, starts, ends, prm, aug, tau_s, phase_s, tick_s, dt, w_out, pa_out,
             pel_out, delay_s, backlash_mV):  # pragma: no cover
     """Heun steps of the model grid (every other logged sample) in each window; both stages use the
@@ -133,6 +147,14 @@ def _replay(q_m3s, u_raw, t0_s, w0, pa0_Pa, starts, ends, prm, aug, tau_s, phase
     _spool_grid(u_raw, t0_s, 0.5 * dt, dt, n, tau_s, phase_s, tick_s, delay_s, backlash_mV, spool)
     inert = aug[A_INERTANCE_Pa_s2_per_m3] != 0.0
     n_int = 3 if inert else 2
+    # The rhs is affine in each valve opening (ref.plant.rhs_open) unless the supply droops with the
+    # opening: then one rhs at the step's mean openings is the mean of the sub-points' rhs (to rounding),
+    # at a quarter of the cost. With supply_droop every sub-point's rhs is computed (_stage).
+    per_point = aug[A_SUPPLY_DROOP_REL] != 0.0
+    s_sup = np.zeros(n)
+    s_exh = np.zeros(n)
+    if not per_point:
+        _mean_openings(spool, n, prm, s_sup, s_exh)
     for k in range(starts.size):
         i0 = starts[k]
         i1 = ends[k]
@@ -144,10 +166,16 @@ def _replay(q_m3s, u_raw, t0_s, w0, pa0_Pa, starts, ends, prm, aug, tau_s, phase
         pa_out[i0] = x[X_PA_Pa]
         pel_out[i0] = membrane_dp_Pa(x, q_m3s[i0], prm, aug)
         for i in range(i0, i1 - 1):
-            _stage(x, spool, i, q_m3s[i], prm, aug, f1, tmp, n_int)
+            if per_point:
+                _stage(x, spool, i, q_m3s[i], prm, aug, f1, tmp, n_int)
+            else:
+                rhs_open(x, s_sup[i], s_exh[i], q_m3s[i], prm, aug, f1)
             for j in range(n_int):
                 x1[j] = x[j] + dt * f1[j]
-            _stage(x1, spool, i, q_m3s[i + 1], prm, aug, f2, tmp, n_int)
+            if per_point:
+                _stage(x1, spool, i, q_m3s[i + 1], prm, aug, f2, tmp, n_int)
+            else:
+                rhs_open(x1, s_sup[i], s_exh[i], q_m3s[i + 1], prm, aug, f2)
             for j in range(n_int):
                 x[j] += 0.5 * dt * (f1[j] + f2[j])
             w_out[i + 1] = x[X_W_mm]
