@@ -170,6 +170,13 @@ def gas_volume_m3(w_mm: float, prm: np.ndarray, aug: np.ndarray) -> float:
 
 
 @njit(cache=True, inline='always')
+def valve_openings(spool_mV: float, prm: np.ndarray) -> tuple[float, float]:
+    """The valve's (supply, exhaust) openings (0..1) at spool position ``spool_mV``."""
+    return (supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN]),
+            exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN]))
+
+
+@njit(cache=True, inline='always')
 def air_mass_flow_open_kg_s(pa_Pa: float, s_sup: float, s_exh: float, prm: np.ndarray, aug: np.ndarray) -> float:
     """Net air mass flow into the chamber at the valve's supply and exhaust openings (0..1):
     valve supply + valve exhaust + relief (+ air_leak). Linear in each opening, except through
@@ -193,8 +200,8 @@ def air_mass_flow_open_kg_s(pa_Pa: float, s_sup: float, s_exh: float, prm: np.nd
 @njit(cache=True, inline='always')
 def air_mass_flow_kg_s(pa_Pa: float, spool_mV: float, prm: np.ndarray, aug: np.ndarray) -> float:
     """Net air mass flow into the chamber at spool position ``spool_mV`` (``air_mass_flow_open_kg_s``)."""
-    return air_mass_flow_open_kg_s(pa_Pa, supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN]),
-                                   exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN]), prm, aug)
+    s_sup, s_exh = valve_openings(spool_mV, prm)
+    return air_mass_flow_open_kg_s(pa_Pa, s_sup, s_exh, prm, aug)
 
 
 @njit(cache=True, inline='always')
@@ -285,8 +292,8 @@ def rhs(t_s: float, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.nda
 
     The spool position and the pump flow at ``t_s`` are given (the integrator knows them exactly).
     """
-    rhs_open(x, supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN]),
-             exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN]), q_in_m3s, prm, aug, dx)
+    s_sup, s_exh = valve_openings(spool_mV, prm)
+    rhs_open(x, s_sup, s_exh, q_in_m3s, prm, aug, dx)
 
 
 @njit(cache=True, inline='always')
@@ -348,9 +355,9 @@ def rhs_nominal(x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.ndarray
     w = x[X_W_mm]
     pa = x[X_PA_Pa]
     p_f = pa - prm[P_P_ATM_Pa] + elastic_pressure_Pa(w, prm, aug)
-    volume_and_gas_balance(w, pa, q_in_m3s - orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug),
-                           supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN]),
-                           exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN]), prm, aug, dx)
+    s_sup, s_exh = valve_openings(spool_mV, prm)
+    volume_and_gas_balance(w, pa, q_in_m3s - orifice_flow_m3s(p_f - prm[P_P_RES_Pa], prm, aug), s_sup, s_exh,
+                           prm, aug, dx)
 
 
 @njit(cache=True)

@@ -36,14 +36,13 @@ from verify.diagnose.base import Augmentation, HookContext, NominalModel, Param,
 
 
 from ref.plant import (NX, X_PA_Pa, X_QOUT_m3s, X_W_mm, fluid_pressure_Pa, membrane_dp_Pa,
-                       quasi_static_outflow_m3s, rhs, rhs_open)
+                       quasi_static_outflow_m3s, rhs, rhs_open, valve_openings)
 from ref.plant_params import (A_GAIN_REL_AIR, A_GAIN_REL_DEFL, A_GAIN_REL_FLUID, A_INERTANCE_Pa_s2_per_m3,
                               A_LAG_TAU_AIR_s, A_LAG_TAU_DEFL_s, A_LAG_TAU_FLUID_s, A_OFFSET_AIR_mmHg,
                               A_OFFSET_DEFL_mm, A_OFFSET_FLUID_mmHg, A_PNEU_DELAY_s, A_SERIES_R_Pa_s_per_m3,
                               A_SKEW_AIR_s, A_SKEW_DEFL_s, A_SKEW_FLUID_s, A_SUPPLY_DROOP_REL, A_VALVE_BACKLASH_mV,
                               N_AUG, P_DB_HI_mV, P_DB_LO_mV, P_INV_EXH_SPAN, P_INV_SUP_SPAN, P_K_EL_Pa_per_mm,
                               P_P_ATM_Pa, P_U_MAX_mV, P_VA0_m3, P_VALVE_C, P_VM_C1, pack_plant, set_orifice_area)
-from ref.valve import exhaust_opening, supply_opening
 
 PF, PA, W, DP = "p_fluid_mmHg", "p_air_mmHg", "w_mm", "dp_membrane_mmHg"
 Q, U = "q_in_mLs", "u_valve_mV"
@@ -125,8 +124,9 @@ def _mean_openings(spool, n, prm, s_sup, s_exh):  # pragma: no cover
         a = 0.0
         e = 0.0
         for k in range(NS):
-            a += supply_opening(spool[i, k], prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN])
-            e += exhaust_opening(spool[i, k], prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN])
+            s_k, e_k = valve_openings(spool[i, k], prm)
+            a += s_k
+            e += e_k
         s_sup[i] = a / NS
         s_exh[i] = e / NS
 
@@ -149,7 +149,7 @@ def _replay(q_m3s, u_raw, t0_s, w0, pa0_Pa, starts, ends, prm, aug, tau_s, phase
     n_int = 3 if inert else 2
     # The rhs is affine in each valve opening (ref.plant.rhs_open) unless the supply droops with the
     # opening: then one rhs at the step's mean openings is the mean of the sub-points' rhs (to rounding),
-    # at a quarter of the cost. With supply_droop every sub-point's rhs is computed (_stage).
+    # and the replay takes a third of the time. With supply_droop every sub-point's rhs is computed (_stage).
     per_point = aug[A_SUPPLY_DROOP_REL] != 0.0
     s_sup = np.zeros(n)
     s_exh = np.zeros(n)
