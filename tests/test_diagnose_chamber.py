@@ -11,7 +11,8 @@ from ref.recording import Recording
 from verify.cli import main
 from verify.diagnose.base import augmentation_classes
 from verify.diagnose.engine import Engine
-from verify.diagnose.nominal.chamber import Chamber, tick_phase_s
+from verify.diagnose.nominal._chamber_command import skew_check
+from verify.diagnose.nominal.chamber import RAW_COLUMNS, Chamber, tick_phase_s
 from verify.diagnose.nominal.windkessel import Windkessel2
 from verify.synth import synthesize, write_synth
 
@@ -136,3 +137,35 @@ def test_a_calibration_error_is_not_unexplained_structure_once_profiled():
     for c in worst:
         assert prof_off[c] < 2.0 and prof_truth[c] < 2.0, (c, prof_off, prof_truth)
         assert prof_off[c] < 0.5 * off.metrics["chi2_heldout"][c]
+
+
+@pytest.mark.parametrize("seed,channel", [(3, "p_fluid_mmHg"), (5, "w_mm")])
+def test_the_logged_command_tells_a_channel_skew_from_a_sensor_lag(seed, channel):
+    # verify.synth plants a skew or a lag of about the same size on the same channel for the same seed; a lag
+    # of tau and a skew of -tau predict the same logged channel, but only the skew hides it from the controller
+    slot = {"p_fluid_mmHg": 0, "w_mm": 1}[channel]
+    verdicts = {}
+    for effect in ("channel_skew", "sensor_lag"):
+        syn = synthesize(effect, seed, 20.0)
+        par = syn.truth["parameters"]
+        assert par["channel"] == channel
+        skew = par["skew_s"] if effect == "channel_skew" else -par["tau_s"]
+        nom, data = _prepared(syn)
+        wins = nom.windows(data, range(len(data.beat_starts) - 1))
+        cand = [0.0, 0.0]
+        cand[slot] = skew
+        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS}
+        spans = [(data.t_s[a], data.t_s[b - 1]) for a, b in wins]
+        chk = skew_check(raw, data.meta["tick_phase_s"], (0.0, 0.0), tuple(cand), spans)
+        verdicts[effect] = chk.verdict
+        # (the share is not exact: 0.8-1.3 for true skews on these and the benchmark's records, the
+        # interpolation and smoothing of the logged channels)
+        if effect == "channel_skew":  # the command holds the signature of the skew the controller missed
+            assert abs(chk.beta - 1.0) < 0.35, chk
+        else:  # and none of it when the controller read the same lagged sensor
+            assert abs(chk.beta) < 0.35, chk
+        # the same check the other way round (the skew as base, none as candidate) gives the opposite verdict
+        back = skew_check(raw, data.meta["tick_phase_s"], tuple(cand), (0.0, 0.0), spans)
+        assert back.verdict == {"supported": "contradicted", "contradicted": "supported"}[chk.verdict], back
+        assert skew_check(raw, data.meta["tick_phase_s"], tuple(cand), tuple(cand), spans) is None
+    assert verdicts == {"channel_skew": "supported", "sensor_lag": "contradicted"}

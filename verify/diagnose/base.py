@@ -131,6 +131,19 @@ class NominalModel(ABC):
         `theta` holds nominal names and `<augmentation key>.<param>` names.
         """
 
+    def side_evidence(self, data: Prepared, windows: Sequence[tuple[int, int]],
+                      base: tuple[Mapping[str, float], Sequence["Augmentation"]],
+                      cand: tuple[Mapping[str, float], Sequence["Augmentation"]]) -> dict | None:
+        """Evidence between two fitted hypotheses (``(theta, augmentations)`` each) from a logged signal the
+        fit does not predict, on ``windows``.
+
+        None: no such evidence (the default, or the two predict the signal alike). Else a dict with at least
+        ``verdict``: ``"supported"`` (the signal shows the candidate over the base), ``"contradicted"`` (it
+        shows the base over the candidate) or ``"undecided"``, and ``what`` (the signal, in words). The
+        engine names no contradicted candidate (Engine._side_evidence).
+        """
+        return None
+
     def windows(self, data: Prepared, beats: Sequence[int]) -> list[tuple[int, int]]:
         """Shooting windows covering the given beat numbers (`shooting_beats` beats each)."""
         b = data.beat_starts

@@ -30,8 +30,13 @@ SEED0 = 5000
 
 
 def would_pass_other_tests(row: dict) -> bool:
-    """A ranking row's candidate passes the naming tests other than the threshold (engine.compare)."""
-    return bool(row["delta_bic"] < 0.0 and row["heldout_improvement_raw_pct"] > 0.0)
+    """A ranking row's candidate passes the naming tests other than the threshold (engine.compare, with the
+    nominal's side evidence as Engine._side_evidence applies it: a contradicted candidate fails, a supported
+    one needs no lower raw held-out error)."""
+    verdict = (row.get("side_evidence") or {}).get("verdict")
+    if row["delta_bic"] >= 0.0 or verdict == "contradicted":
+        return False
+    return bool(row["heldout_improvement_raw_pct"] > 0.0 or verdict == "supported")
 
 
 def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]:

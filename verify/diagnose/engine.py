@@ -326,6 +326,30 @@ class Engine:
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
         return out
 
+    def _side_evidence(self, base: Fit, cand: Fit, cmp: dict) -> None:
+        """Add the nominal's independent evidence (``side_evidence``: candidate against base, on the held-out
+        windows) to a comparison whose candidate lowers the BIC, and let it decide what the raw held-out test
+        cannot.
+
+        CHOICE: a hypothesis the evidence decisively contradicts is not named (it stays in the ranking,
+        marked). One it decisively supports needs the threshold and the BIC but not a lower raw held-out
+        error: that test is a coin toss when the hypothesis's held-out signal is a small fraction of the
+        noise (a 0.3 ms skew of w: -0.13 % on benchmark record channel_skew 7100), and the evidence is a
+        sharper held-out test of the same hypothesis. Among tied hypotheses a supported one is named (run).
+        """
+        if not cmp["delta_bic"] < 0.0:
+            return
+        ev = self.nominal.side_evidence(self.data, self.win_held, (base.theta, base.augs), (cand.theta, cand.augs))
+        if ev is None:
+            return
+        cmp["side_evidence"] = ev
+        if ev["verdict"] == "contradicted":
+            cmp["significant"] = False
+        elif ev["verdict"] == "supported" and not cmp["significant"] \
+                and cmp["heldout_improvement"] > self.threshold["heldout_improvement"]:
+            cmp["significant"] = True
+            cmp["raw_test_waived"] = True
+
     def run(self) -> Diagnosis:
         t0 = time.perf_counter()
         base = self.fit([])
@@ -347,6 +371,8 @@ class Engine:
             basis_fit = current
             rows = [(a, cand, self.compare(current, cand, basis)) for a, cand in zip(remaining, fits)]
             rows.sort(key=lambda r: -r[2]["heldout_improvement"])
+            for _a, cand, cmp in rows:
+                self._side_evidence(current, cand, cmp)
             groups = self._alias_groups(current, rows)
             step_rows = [_rank_row(a, c, cmp, current, groups) for a, c, cmp in rows]
             if not named:
@@ -359,7 +385,16 @@ class Engine:
             group = groups.get(best_a.key, [best_a.key])
             by_key = {r[0].key: r for r in sig}
             tied = [k for k in group if k in by_key]  # a tie with a hypothesis that fails the tests is no tie
-            if len(tied) > 1:
+            supported = [k for k in tied if by_key[k][2].get("side_evidence", {}).get("verdict") == "supported"]
+            if len(tied) > 1 and supported:
+                # the held-out beats cannot tell them apart, independent evidence can: only what it supports
+                pick = min(supported, key=lambda k: (EFFECT_NAMES.index(k.split("[")[0]), k))
+                best_a, best_fit, best_cmp = by_key[pick]
+                aliases.append({"named": pick, "indistinguishable_from": [k for k in tied if k != pick],
+                                "why": "held-out beat-averaged errors within "
+                                       f"{ALIAS_FLOORS} noise floors of each other; named the one the independent "
+                                       "evidence supports (" + best_cmp["side_evidence"].get("what", "") + ")"})
+            elif len(tied) > 1:
                 # CHOICE: hypotheses the held-out beats cannot tell apart are told apart by the information
                 # criterion on the training beats where it is decisive (BIC more than BIC_DECISIVE above the
                 # lowest drops out); of those left, the first in effects.md order is named. All are reported.
@@ -584,7 +619,8 @@ def _rank_row(a: Augmentation, f: Fit, cmp: dict, base: Fit, groups: dict) -> di
             "heldout_improvement_raw_pct": 100.0 * cmp["heldout_improvement_raw"],
             "heldout_improvement_unprofiled_pct": 100.0 * cmp["heldout_improvement_unprofiled"],
             "delta_aic": cmp["delta_aic"], "delta_bic": cmp["delta_bic"], "significant": cmp["significant"],
-            "parameters": eff, "aliases": [k for k in groups.get(a.key, []) if k != a.key]}
+            "parameters": eff, "aliases": [k for k in groups.get(a.key, []) if k != a.key],
+            **{k: cmp[k] for k in ("side_evidence", "raw_test_waived") if k in cmp}}
 
 
 def _param_table(f: Fit, nominal_params: list[Param]) -> dict:

@@ -31,6 +31,7 @@ from numba import njit
 from ref.bench_params import BENCH, ML_PER_M3, M_PER_IN, N_PER_LBF, PA_PER_MMHG
 from ref.errors import KitError
 from verify.diagnose import signals
+from verify.diagnose.nominal import _chamber_command as chamber_command
 from verify.diagnose.augmentations.sensor_lag import _lag_windows
 from verify.diagnose.base import Augmentation, HookContext, NominalModel, Param, Prepared
 
@@ -47,6 +48,8 @@ from ref.plant_params import (A_GAIN_REL_AIR, A_GAIN_REL_DEFL, A_GAIN_REL_FLUID,
 PF, PA, W, DP = "p_fluid_mmHg", "p_air_mmHg", "w_mm", "dp_membrane_mmHg"
 Q, U = "q_in_mLs", "u_valve_mV"
 MIN_BEATS = 8
+# the logger-rate columns the command check (_chamber_command) replays the controller from
+RAW_COLUMNS = ("t_s", "u_valve_mV", "w_mm", "p_fluid_mmHg", "p_air_mmHg", "slope_mL_per_mmHg", "intercept_mL")
 GAIN_SLOT = {PF: (A_GAIN_REL_FLUID, A_OFFSET_FLUID_mmHg), PA: (A_GAIN_REL_AIR, A_OFFSET_AIR_mmHg),
              W: (A_GAIN_REL_DEFL, A_OFFSET_DEFL_mm)}
 
@@ -308,7 +311,8 @@ class Chamber(NominalModel):
             meta={"orifice_area_in2": area, "fs_recording_hz": 2.0 * fs,
                   "skipped_beats": [int(k) for k in np.flatnonzero(skip)], "t0_s": float(t_raw[0]),
                   "tick_phase_s": tick_phase_s(t_raw[:20000], u_raw[:20000], BENCH.controller.ts_s)},
-            aux={"q_m3s": np.ascontiguousarray(q / ML_PER_M3), "u_raw": np.ascontiguousarray(u_raw), "skip_beat": skip})
+            aux={"q_m3s": np.ascontiguousarray(q / ML_PER_M3), "u_raw": np.ascontiguousarray(u_raw), "skip_beat": skip,
+                 **{f"raw:{c}": df[c].to_numpy(float) for c in RAW_COLUMNS}})
 
     def windows(self, data: Prepared, beats: Sequence[int]) -> list[tuple[int, int]]:
         """One window per beat, without the beats around a set-point change (see prepare)."""
@@ -403,6 +407,22 @@ class Chamber(NominalModel):
         pf_m = g_f * pf_t + o_f
         pa_m = g_a * pa_g + o_a
         return {PF: pf_m, PA: pa_m, W: g_w * w_t + o_w, DP: pf_m - pa_m}
+
+
+    def side_evidence(self, data: Prepared, windows: Sequence[tuple[int, int]],
+                      base: tuple[Mapping[str, float], Sequence[Augmentation]],
+                      cand: tuple[Mapping[str, float], Sequence[Augmentation]]) -> dict | None:
+        """The logged valve command's verdict between two hypotheses' skews of p_fluid and w (_chamber_command):
+        the controller reads those two channels, so the command shows whether it saw them as logged."""
+        ctx = HookContext(data=data, dt_s=1.0 / data.fs_hz, windows=windows)
+        skews = []
+        for theta, augs in (base, cand):
+            _prm, aug = self.plant_vectors(theta, data, augs, ctx)
+            skews.append((float(aug[A_SKEW_FLUID_s]), float(aug[A_SKEW_DEFL_s])))
+        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS}
+        spans = [(float(data.t_s[a]), float(data.t_s[b - 1])) for a, b in windows]
+        chk = chamber_command.skew_check(raw, float(data.meta["tick_phase_s"]), skews[0], skews[1], spans)
+        return None if chk is None else chk.as_dict()
 
 
 def _skew_windows(x: np.ndarray, s: float, dt: float, windows: Sequence[tuple[int, int]]) -> np.ndarray:
