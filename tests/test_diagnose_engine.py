@@ -272,3 +272,55 @@ def test_the_ridge_profile_discounts_a_parameter_error_only_as_far_as_the_traini
     # it allows 0.03 (sigma 0.03, the move is 100 sigma): the residual is kept, as an effect would be
     beyond = Profile(a, np.diag([1 / 0.03 ** 2, 1.0])).outside(x, ok, sc)
     assert beyond @ beyond > 0.5 * (x @ x)
+
+
+def test_independent_evidence_decides_a_tie_vetoes_a_contradiction_and_stands_in_for_the_raw_test(monkeypatch):
+    rec, _ = make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)
+    fams = [_series_stand_in("series_resistance"), _series_stand_in("membrane_nonlinear_elasticity")]
+    verdicts: dict[str, str] = {}
+    seen: list[tuple] = []
+
+    class WithEvidence(Windkessel2):  # a nominal whose side evidence says what the test sets, per family
+        def side_evidence(self, data, windows, base, cand):
+            seen.append((tuple(a.name for a in base[1]), tuple(a.name for a in cand[1])))
+            name = cand[1][-1].name
+            return {"verdict": verdicts[name], "what": "test stand-in"} if name in verdicts else None
+
+    nom = WithEvidence()
+    # a tie the effects.md order would give to membrane_nonlinear_elasticity goes to the supported twin
+    verdicts.update(series_resistance="supported")
+    d = Engine(nom, nom.prepare(rec), families=fams).run()
+    assert d.effect == "series_resistance"
+    assert d.aliases[0]["indistinguishable_from"] == ["membrane_nonlinear_elasticity"]
+    assert "independent evidence supports (test stand-in)" in d.aliases[0]["why"]
+    assert ((), ("series_resistance",)) in seen  # asked candidate against the current fit (the nominal)
+    # a contradicted hypothesis is not named, and is no alternative in a tie; the ranking keeps it, marked
+    verdicts.clear()
+    verdicts.update(membrane_nonlinear_elasticity="contradicted")
+    d = Engine(nom, nom.prepare(rec), families=fams).run()
+    assert d.effect == "series_resistance" and not d.aliases
+    row = next(r for r in d.ranking if r.get("key") == "membrane_nonlinear_elasticity")
+    assert row["side_evidence"]["verdict"] == "contradicted" and not row["significant"]
+    from verify.diagnose.report_page import fragment
+
+    assert "no (contradicted by test stand-in)" in fragment(d, "")
+    # a hypothesis that fails only the raw held-out test is named when the evidence supports it, not otherwise
+    real = Engine.compare
+
+    def raw_fails(self, base, cand, basis=None):
+        out = real(self, base, cand, basis)
+        if cand.augs:
+            out["heldout_improvement_raw"] = -0.001
+            out["significant"] = False
+        return out
+
+    monkeypatch.setattr(Engine, "compare", raw_fails)
+    one = [_series_stand_in("series_resistance")]
+    for verdict, named in (("supported", True), ("undecided", False), ("contradicted", False)):
+        verdicts.clear()
+        verdicts.update(series_resistance=verdict)
+        d = Engine(nom, nom.prepare(rec), families=one).run()
+        assert (d.effect == "series_resistance") is named, (verdict, d.effect)
+        row = next(r for r in d.ranking if r.get("key") == "series_resistance")
+        assert row.get("raw_test_waived", False) is named
+        assert ("raw held-out test waived" in fragment(d, "")) is named

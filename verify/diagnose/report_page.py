@@ -107,6 +107,16 @@ def _table(rows: list[list], head: list[str]) -> str:
     return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
 
 
+def _evidence(r: dict) -> str:
+    """The nominal's independent evidence on a ranking row, in words (empty when it has none)."""
+    ev = r.get("side_evidence")
+    if not ev:
+        return ""
+    share = f", share {ev['beta']:.2f} +- {ev['se']:.2f}" if "beta" in ev and "se" in ev else ""
+    waived = "; raw held-out test waived" if r.get("raw_test_waived") else ""
+    return f" ({ev['verdict']} by {ev.get('what', 'independent evidence')}{share}{waived})"
+
+
 def fragment(diag: Diagnosis, figure_html: str) -> str:
     """The diagnosis as an HTML fragment around an already-rendered figure tag."""
     d = diag.to_json()
@@ -127,7 +137,9 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
     parts.append(f"<p>Naming threshold: held-out improvement of the beat-averaged residual"
                  + (" (profiled: only the structure no small change of the calibrated parameters explains)"
                     if profiled else "")
-                 + f" above {100 * thr['heldout_improvement']:.1f} %, a lower BIC and a lower raw held-out error. "
+                 + f" above {100 * thr['heldout_improvement']:.1f} %, a lower BIC and a lower raw held-out error "
+                 "(where the nominal has independent evidence on a hypothesis: none it contradicts is named, and one "
+                 "it supports needs no lower raw error). "
                  f"{html.escape(thr.get('how', ''))}</p>")
     rows = []
     for c in ch:
@@ -167,7 +179,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
         if profiled:
             row.append(f"{r['heldout_improvement_unprofiled_pct']:.2f} %")
         rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f} %", r["delta_aic"], r["delta_bic"],
-                           "yes" if r["significant"] else "no", pv + ties(r)])
+                           ("yes" if r["significant"] else "no") + _evidence(r), pv + ties(r)])
     head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
     head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(
