@@ -17,7 +17,9 @@ each window start) and the channel_skew slots (the prediction read ``s`` later,
 ``x + s dx/dt``). The command-side families act on the replayed spool: the
 pneumatic_line delay shifts when each tick's command acts, valve_hysteresis
 passes the commands through the play. With fluid_inertance the outlet flow is a
-third replayed state, quasi-static at each window start.
+third replayed state, quasi-static at each window start. The logged command is
+also evidence the fit does not use (``side_evidence``, ``_chamber_command``): it
+shows whether the controller saw ``w`` and ``p_fluid`` as they were logged.
 Never: read files, fit parameters, or know a family by name.
 """
 
@@ -31,9 +33,9 @@ from numba import njit
 from ref.bench_params import BENCH, ML_PER_M3, M_PER_IN, N_PER_LBF, PA_PER_MMHG
 from ref.errors import KitError
 from verify.diagnose import signals
-from verify.diagnose.nominal import _chamber_command as chamber_command
 from verify.diagnose.augmentations.sensor_lag import _lag_windows
 from verify.diagnose.base import Augmentation, HookContext, NominalModel, Param, Prepared
+from verify.diagnose.nominal import _chamber_command as chamber_command
 
 
 from ref.plant import (NX, X_PA_Pa, X_QOUT_m3s, X_W_mm, fluid_pressure_Pa, membrane_dp_Pa,
@@ -407,7 +409,6 @@ class Chamber(NominalModel):
         pf_m = g_f * pf_t + o_f
         pa_m = g_a * pa_g + o_a
         return {PF: pf_m, PA: pa_m, W: g_w * w_t + o_w, DP: pf_m - pa_m}
-
 
     def side_evidence(self, data: Prepared, windows: Sequence[tuple[int, int]],
                       base: tuple[Mapping[str, float], Sequence[Augmentation]],
