@@ -106,7 +106,7 @@ def test_the_linearisation_point_is_an_equilibrium(lin_centre):
     pa_g = lp.point["p_fluid_mmHg"] - elastic_pressure_Pa(w, prm, nominal_aug()) / 133.322387415
     x = initial_state(w, pa_g, 2407.5, prm)
     dx = np.zeros_like(x)
-    T._rhs_at_spool(rhs, x, 2407.5, lp.point["q_mean_mL_s"] * 1e-6, prm, nominal_aug(), dx)
+    rhs(0.0, x, 2407.5, lp.point["q_mean_mL_s"] * 1e-6, prm, nominal_aug(), dx)
     assert abs(dx[X_W_mm]) < 1e-9 and abs(dx[X_PA_Pa]) < 1e-6
     assert lp.point["p_fluid_mmHg"] == pytest.approx(T.DESIGN_P_MEAN_mmHg, rel=1e-6)
     # filling raises the air pressure, more fluid volume lowers the error

@@ -338,7 +338,7 @@ def linearise(op: OperatingPoint, bench: Bench = BENCH, plant: Bench | None = No
     dx = np.zeros_like(x0)
 
     def f(x: np.ndarray, spool: float) -> np.ndarray:
-        _rhs_at_spool(rhs, x, spool, q_mean, prm, aug, dx)
+        rhs(0.0, x, spool, q_mean, prm, aug, dx)
         return np.array([dx[X_W_mm], dx[X_PA_Pa]])
 
     centre = ctl.valve_centre_mV
@@ -374,21 +374,6 @@ def linearise(op: OperatingPoint, bench: Bench = BENCH, plant: Bench | None = No
     return LinearPlant(A, b_fill, b_vent, c_e, pb.valve.spool_tau_s,
                        {"p_fluid_mmHg": p_f / PA_PER_MMHG, "v_mL": v_star, "w_mm": w, "q_mean_mL_s": q_mean * 1e6,
                         "set_point_clamped": slope_eff == 0.0})
-
-
-def _rhs_at_spool(rhs, x: np.ndarray, spool_mV: float, q_in_m3s: float, prm: np.ndarray, aug: np.ndarray,
-                  dx: np.ndarray) -> None:
-    """``ref.plant.rhs`` at a spool position, whichever of its two signatures the plant has: the
-    spool in mV, or the valve's supply and exhaust openings (computed here with ``ref.valve``)."""
-    if rhs.py_func.__code__.co_argcount == 7:
-        rhs(0.0, x, spool_mV, q_in_m3s, prm, aug, dx)
-        return
-    from ref.plant_params import P_DB_HI_mV, P_DB_LO_mV, P_INV_EXH_SPAN, P_INV_SUP_SPAN
-    from ref.valve import exhaust_opening, supply_opening
-
-    s_sup = supply_opening(spool_mV, prm[P_DB_HI_mV], prm[P_INV_SUP_SPAN])
-    s_exh = exhaust_opening(spool_mV, prm[P_DB_LO_mV], prm[P_INV_EXH_SPAN])
-    rhs(0.0, x, s_sup, s_exh, q_in_m3s, prm, aug, dx)
 
 
 def discretise(a: np.ndarray, b: np.ndarray, c: np.ndarray, ts_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
