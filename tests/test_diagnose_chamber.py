@@ -154,7 +154,7 @@ def test_the_logged_command_tells_a_channel_skew_from_a_sensor_lag(seed, channel
         wins = nom.windows(data, range(len(data.beat_starts) - 1))
         cand = [0.0, 0.0]
         cand[slot] = skew
-        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS}
+        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS} | {"u_valve_mV": data.aux["u_raw"]}
         spans = [(data.t_s[a], data.t_s[b - 1]) for a, b in wins]
         chk = skew_check(raw, data.meta["tick_phase_s"], (0.0, 0.0), tuple(cand), spans)
         verdicts[effect] = chk.verdict

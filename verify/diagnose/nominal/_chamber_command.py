@@ -38,7 +38,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from ref.bench_params import BENCH, Bench
-from ref.membrane import volume_poly_coeffs
+from ref.membrane import volume_coordinate_mL
 
 DECISIVE = 10.0  # as the engine's BIC_DECISIVE: 2 ln(Bayes factor) above 10 is very strong evidence
 BLOCK_S = 1.0  # nuisance block: the integrator's state at its start and a drift are a constant and a slope
@@ -70,13 +70,6 @@ class CommandCheck:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-def _volume_mL(w_mm: np.ndarray, bench: Bench) -> np.ndarray:
-    c = volume_poly_coeffs(bench.membrane)
-    wz = bench.membrane.w_zero_volume_mm
-    v0 = c[1] * wz + c[3] * wz ** 3 + c[5] * wz ** 5
-    return c[1] * w_mm + c[3] * w_mm ** 3 + c[5] * w_mm ** 5 - v0
 
 
 def skew_check(raw: Mapping[str, np.ndarray], tick_phase_s: float, base_skews_s: tuple[float, float],
@@ -117,7 +110,7 @@ def skew_check(raw: Mapping[str, np.ndarray], tick_phase_s: float, base_skews_s:
         pf = np.interp(tq - dt_pf, t, src["p_fluid_mmHg"])
         w = np.interp(tq - dt_w, t, src["w_mm"])
         v_set = np.clip(icpt + slope * pf, ctl.v_set_min_mL, ctl.v_set_max_mL)
-        return v_set - _volume_mL(w, bench)
+        return v_set - volume_coordinate_mL(w, bench.membrane)
 
     # What the controller saw if the base is right, at the ticks a logger sample (nearly) coincides with:
     # there the sample reads the controller's own value, noise included (one noise process, ref.noise).

@@ -50,8 +50,9 @@ from ref.plant_params import (A_GAIN_REL_AIR, A_GAIN_REL_DEFL, A_GAIN_REL_FLUID,
 PF, PA, W, DP = "p_fluid_mmHg", "p_air_mmHg", "w_mm", "dp_membrane_mmHg"
 Q, U = "q_in_mLs", "u_valve_mV"
 MIN_BEATS = 8
-# the logger-rate columns the command check (_chamber_command) replays the controller from
-RAW_COLUMNS = ("t_s", "u_valve_mV", "w_mm", "p_fluid_mmHg", "p_air_mmHg", "slope_mL_per_mmHg", "intercept_mL")
+# the logger-rate columns the command check (_chamber_command) replays the controller from, besides the
+# command itself (aux "u_raw")
+RAW_COLUMNS = ("t_s", "w_mm", "p_fluid_mmHg", "p_air_mmHg", "slope_mL_per_mmHg", "intercept_mL")
 GAIN_SLOT = {PF: (A_GAIN_REL_FLUID, A_OFFSET_FLUID_mmHg), PA: (A_GAIN_REL_AIR, A_OFFSET_AIR_mmHg),
              W: (A_GAIN_REL_DEFL, A_OFFSET_DEFL_mm)}
 
@@ -420,7 +421,7 @@ class Chamber(NominalModel):
         for theta, augs in (base, cand):
             _prm, aug = self.plant_vectors(theta, data, augs, ctx)
             skews.append((float(aug[A_SKEW_FLUID_s]), float(aug[A_SKEW_DEFL_s])))
-        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS}
+        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS} | {U: data.aux["u_raw"]}
         spans = [(float(data.t_s[a]), float(data.t_s[b - 1])) for a, b in windows]
         chk = chamber_command.skew_check(raw, float(data.meta["tick_phase_s"]), skews[0], skews[1], spans)
         return None if chk is None else chk.as_dict()
