@@ -12,7 +12,7 @@ from verify.cli import main
 from verify.diagnose.base import augmentation_classes
 from verify.diagnose.engine import Engine
 from verify.diagnose.nominal._chamber_command import skew_check
-from verify.diagnose.nominal.chamber import RAW_COLUMNS, Chamber, tick_phase_s
+from verify.diagnose.nominal.chamber import Chamber, tick_phase_s
 from verify.diagnose.nominal.windkessel import Windkessel2
 from verify.synth import synthesize, write_synth
 
@@ -154,9 +154,9 @@ def test_the_logged_command_tells_a_channel_skew_from_a_sensor_lag(seed, channel
         wins = nom.windows(data, range(len(data.beat_starts) - 1))
         cand = [0.0, 0.0]
         cand[slot] = skew
-        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS} | {"u_valve_mV": data.aux["u_raw"]}
-        spans = [(data.t_s[a], data.t_s[b - 1]) for a, b in wins]
-        chk = skew_check(raw, data.meta["tick_phase_s"], (0.0, 0.0), tuple(cand), spans)
+        raw, phase = nom.command_inputs(data)
+        spans = nom.spans_s(data, wins)
+        chk = skew_check(raw, phase, (0.0, 0.0), tuple(cand), spans)
         verdicts[effect] = chk.verdict
         # (the share is not exact: 0.8-1.3 for true skews on these and the benchmark's records, the
         # interpolation and smoothing of the logged channels)
@@ -165,7 +165,7 @@ def test_the_logged_command_tells_a_channel_skew_from_a_sensor_lag(seed, channel
         else:  # and none of it when the controller read the same lagged sensor
             assert abs(chk.beta) < 0.35, chk
         # the same check the other way round (the skew as base, none as candidate) gives the opposite verdict
-        back = skew_check(raw, data.meta["tick_phase_s"], tuple(cand), (0.0, 0.0), spans)
+        back = skew_check(raw, phase, tuple(cand), (0.0, 0.0), spans)
         assert back.verdict == {"supported": "contradicted", "contradicted": "supported"}[chk.verdict], back
-        assert skew_check(raw, data.meta["tick_phase_s"], tuple(cand), tuple(cand), spans) is None
+        assert skew_check(raw, phase, tuple(cand), tuple(cand), spans) is None
     assert verdicts == {"channel_skew": "supported", "sensor_lag": "contradicted"}

@@ -421,10 +421,20 @@ class Chamber(NominalModel):
         for theta, augs in (base, cand):
             _prm, aug = self.plant_vectors(theta, data, augs, ctx)
             skews.append((float(aug[A_SKEW_FLUID_s]), float(aug[A_SKEW_DEFL_s])))
-        raw = {c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS} | {U: data.aux["u_raw"]}
-        spans = [(float(data.t_s[a]), float(data.t_s[b - 1])) for a, b in windows]
-        chk = chamber_command.skew_check(raw, float(data.meta["tick_phase_s"]), skews[0], skews[1], spans)
+        chk = chamber_command.skew_check(*self.command_inputs(data), skews[0], skews[1],
+                                         self.spans_s(data, windows))
         return None if chk is None else chk.as_dict()
+
+    @staticmethod
+    def command_inputs(data: Prepared) -> tuple[dict[str, np.ndarray], float]:
+        """The logger-rate columns and the tick phase ``_chamber_command.skew_check`` replays the controller from."""
+        return ({c: data.aux[f"raw:{c}"] for c in RAW_COLUMNS} | {U: data.aux["u_raw"]},
+                float(data.meta["tick_phase_s"]))
+
+    @staticmethod
+    def spans_s(data: Prepared, windows: Sequence[tuple[int, int]]) -> list[tuple[float, float]]:
+        """The windows as (first, last) sample times, seconds."""
+        return [(float(data.t_s[a]), float(data.t_s[b - 1])) for a, b in windows]
 
 
 def _skew_windows(x: np.ndarray, s: float, dt: float, windows: Sequence[tuple[int, int]]) -> np.ndarray:
