@@ -21,7 +21,8 @@ from verify.diagnose.nominal.windkessel import Windkessel2
 from verify.diagnose.synth_lumped import make_recording
 
 NOM = Windkessel2()
-EFFECTS_MD = Path(__file__).resolve().parents[1].parent / "shared" / "effects.md"
+ROOT = Path(__file__).resolve().parents[1]
+EFFECTS_MD = ROOT.parent / "shared" / "effects.md"
 
 
 def _prepared(q: np.ndarray, p0: float, fs: float = 250.0) -> Prepared:
@@ -324,3 +325,34 @@ def test_independent_evidence_decides_a_tie_vetoes_a_contradiction_and_stands_in
         row = next(r for r in d.ranking if r.get("key") == "series_resistance")
         assert row.get("raw_test_waived", False) is named
         assert ("raw held-out test waived" in fragment(d, "")) is named
+
+
+def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibration_share():
+    """passes_naming_tests is what compare, _side_evidence and calibrate_chamber apply: every test must hold,
+    a contradiction vetoes, support stands in for the raw test only; and on the committed chamber benchmark
+    (written by the engine before the rules were gathered into it) it gives every ranking row's verdict."""
+    import json
+
+    from verify.diagnose.calibrate_chamber import would_pass_other_tests
+    from verify.diagnose.engine import THRESHOLD_DIR, passes_naming_tests
+
+    ok = dict(improvement=0.2, improvement_raw=0.01, delta_bic=-5.0, threshold=0.05)
+    assert passes_naming_tests(**ok)
+    for field, bad in (("improvement", 0.05), ("improvement_raw", 0.0), ("delta_bic", 0.0)):
+        assert not passes_naming_tests(**dict(ok, **{field: bad})), field
+    assert not passes_naming_tests(**ok, verdict="contradicted")
+    assert passes_naming_tests(**ok, verdict="undecided")
+    assert passes_naming_tests(**dict(ok, improvement_raw=-0.02), verdict="supported")
+    assert not passes_naming_tests(**dict(ok, improvement_raw=-0.02), verdict="undecided")
+    for field, bad in (("improvement", 0.01), ("delta_bic", 1.0)):  # support waives the raw test, nothing else
+        assert not passes_naming_tests(**dict(ok, **{field: bad}), verdict="supported"), field
+
+    thr_pct = 100.0 * json.loads((THRESHOLD_DIR / "chamber.json").read_text())["heldout_improvement"]
+    rows = [r for line in (ROOT / "data" / "benchmarks" / "chamber.jsonl").read_text().splitlines()
+            for r in json.loads(line)["ranking"]]
+    assert len(rows) > 1000 and 0 < sum(r["significant"] for r in rows) < len(rows)
+    for r in rows:
+        verdict = (r.get("side_evidence") or {}).get("verdict")
+        args = (r["heldout_improvement_pct"], r["heldout_improvement_raw_pct"], r["delta_bic"])
+        assert passes_naming_tests(*args, thr_pct, verdict) is r["significant"], r["key"]
+        assert would_pass_other_tests(r) is passes_naming_tests(*args, -np.inf, verdict)

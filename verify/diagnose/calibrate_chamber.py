@@ -19,7 +19,7 @@ import numpy as np
 
 from ref.atomic import write_json
 from ref.recording import Recording
-from verify.diagnose.engine import THRESHOLD_DIR, Engine
+from verify.diagnose.engine import THRESHOLD_DIR, Engine, passes_naming_tests
 from verify.diagnose.nominal.chamber import Chamber
 from verify.synth import synthesize
 
@@ -30,13 +30,10 @@ SEED0 = 5000
 
 
 def would_pass_other_tests(row: dict) -> bool:
-    """A ranking row's candidate passes the naming tests other than the threshold (engine.compare, with the
-    nominal's side evidence as Engine._side_evidence applies it: a contradicted candidate fails, a supported
-    one needs no lower raw held-out error)."""
-    verdict = (row.get("side_evidence") or {}).get("verdict")
-    if row["delta_bic"] >= 0.0 or verdict == "contradicted":
-        return False
-    return bool(row["heldout_improvement_raw_pct"] > 0.0 or verdict == "supported")
+    """A ranking row's candidate passes the naming tests other than the threshold (``engine.passes_naming_tests``
+    with no threshold, the row's side evidence included)."""
+    return passes_naming_tests(row["heldout_improvement_pct"], row["heldout_improvement_raw_pct"], row["delta_bic"],
+                               -np.inf, (row.get("side_evidence") or {}).get("verdict"))
 
 
 def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]:

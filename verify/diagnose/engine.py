@@ -321,7 +321,7 @@ class Engine:
             out["J_profiled"] = jc
         imp_raw = 1.0 - mc["J_raw"] / mb["J_raw"] if mb["J_raw"] > 0 else 0.0
         d_bic = mc["bic"] - mb["bic"]
-        sig = bool(imp > self.threshold["heldout_improvement"] and imp_raw > 0.0 and d_bic < 0.0)
+        sig = passes_naming_tests(imp, imp_raw, d_bic, self.threshold["heldout_improvement"])
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
         return out
@@ -343,11 +343,10 @@ class Engine:
         if ev is None:
             return
         cmp["side_evidence"] = ev
-        if ev["verdict"] == "contradicted":
-            cmp["significant"] = False
-        elif ev["verdict"] == "supported" and not cmp["significant"] \
-                and cmp["heldout_improvement"] > self.threshold["heldout_improvement"]:
-            cmp["significant"] = True
+        cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], cmp["heldout_improvement_raw"],
+                                                 cmp["delta_bic"], self.threshold["heldout_improvement"],
+                                                 ev["verdict"])
+        if cmp["significant"] and not cmp["heldout_improvement_raw"] > 0.0:
             cmp["raw_test_waived"] = True
 
     def run(self) -> Diagnosis:
@@ -591,6 +590,20 @@ class Profile:
             return xo - a @ np.linalg.lstsq(b, xo * sc[ok], rcond=1e-8)[0]
         c = np.linalg.lstsq(b.T @ b + self.prec, b.T @ (xo * sc[ok]), rcond=1e-12)[0]
         return xo - a @ c
+
+
+def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,
+                        verdict: str | None = None) -> bool:
+    """The naming tests, in the one place they are written (``Engine.compare``, ``Engine._side_evidence``, and
+    the threshold's calibration, which asks with ``threshold=-inf`` what the other tests let through).
+
+    A held-out improvement (profiled) above the threshold, a lower BIC, and a lower raw held-out error; the
+    nominal's independent evidence (``verdict``), where there is any, vetoes a ``contradicted`` hypothesis and
+    stands in for the raw test when it ``supported`` it. ``improvement`` and ``threshold`` in the same unit.
+    """
+    if verdict == "contradicted":
+        return False
+    return bool(improvement > threshold and delta_bic < 0.0 and (improvement_raw > 0.0 or verdict == "supported"))
 
 
 def _mask(n: int, windows) -> np.ndarray:
