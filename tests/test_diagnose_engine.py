@@ -311,7 +311,8 @@ def test_independent_evidence_decides_a_tie_vetoes_a_contradiction_and_stands_in
     def raw_fails(self, base, cand, basis=None):
         out = real(self, base, cand, basis)
         if cand.augs:
-            out["heldout_improvement_raw"] = -0.001
+            out["heldout_improvement_raw"] = -0.001  # ten standard errors worse
+            out["heldout_improvement_raw_se"] = 0.0001
             out["significant"] = False
         return out
 
@@ -354,5 +355,27 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
     for r in rows:
         verdict = (r.get("side_evidence") or {}).get("verdict")
         args = (r["heldout_improvement_pct"], r["heldout_improvement_raw_pct"], r["delta_bic"])
-        assert passes_naming_tests(*args, thr_pct, verdict) is r["significant"], r["key"]
-        assert would_pass_other_tests(r) is passes_naming_tests(*args, -np.inf, verdict)
+        se = r.get("heldout_improvement_raw_se_pct", 0.0)
+        assert passes_naming_tests(*args, thr_pct, verdict, se) is r["significant"], r["key"]
+        assert would_pass_other_tests(r) is passes_naming_tests(*args, -np.inf, verdict, se)
+
+
+def test_the_raw_held_out_test_fails_only_a_candidate_worse_beyond_its_standard_error():
+    """passes_raw_test: worse than -RAW_WORSE_Z standard errors fails, within them passes, no error known is the
+    strict test; compare takes the error from the held-out beats' shares of J_raw, which add up to it."""
+    from verify.diagnose.engine import RAW_WORSE_Z, passes_raw_test
+
+    assert passes_raw_test(-0.9 * RAW_WORSE_Z * 0.01, 0.01) and not passes_raw_test(-1.1 * RAW_WORSE_Z * 0.01, 0.01)
+    assert passes_raw_test(1e-6) and not passes_raw_test(-1e-6) and not passes_raw_test(0.0)
+    rec, _ = make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)
+    eng = Engine(NOM, NOM.prepare(rec))
+    base = eng.fit([])
+    cand = eng.fit([next(a for a in eng.candidates if a.key == "series_resistance")], start=base.theta)
+    for f in (base, cand):
+        per_beat = f.metrics["J_raw_per_beat"]
+        assert per_beat.size == len(eng.beats_held) and np.all(per_beat > 0)
+        assert np.isclose(per_beat.sum(), f.metrics["J_raw"], rtol=1e-12)
+    cmp = eng.compare(base, cand)
+    share = (base.metrics["J_raw_per_beat"] - cand.metrics["J_raw_per_beat"]) / base.metrics["J_raw"]
+    assert np.isclose(share.sum(), cmp["heldout_improvement_raw"], rtol=1e-9)
+    assert 0 < cmp["heldout_improvement_raw_se"] < abs(cmp["heldout_improvement_raw"])  # a planted effect: clear

@@ -26,7 +26,8 @@ def diagnose_case(effect: str, seed: int, duration_s: float) -> dict:
 
     syn = synthesize(effect, seed, duration_s)
     d = diagnose(Recording(syn.recording, syn.sidecar, f"synth-{effect}-{seed}"), Chamber())
-    keep = ("key", "heldout_improvement_pct", "heldout_improvement_raw_pct", "heldout_improvement_unprofiled_pct",
+    keep = ("key", "heldout_improvement_pct", "heldout_improvement_raw_pct", "heldout_improvement_raw_se_pct",
+            "heldout_improvement_unprofiled_pct",
             "delta_aic", "delta_bic", "significant", "aliases", "parameters", "side_evidence", "raw_test_waived")
     ranking = [{k: r[k] for k in keep if k in r} for r in d.ranking if r.get("applicable", True)]
     return {"effect": effect, "seed": seed, "named": d.effect, "effects": list(d.effects),

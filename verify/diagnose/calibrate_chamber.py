@@ -33,7 +33,8 @@ def would_pass_other_tests(row: dict) -> bool:
     """A ranking row's candidate passes the naming tests other than the threshold (``engine.passes_naming_tests``
     with no threshold, the row's side evidence included)."""
     return passes_naming_tests(row["heldout_improvement_pct"], row["heldout_improvement_raw_pct"], row["delta_bic"],
-                               -np.inf, (row.get("side_evidence") or {}).get("verdict"))
+                               -np.inf, (row.get("side_evidence") or {}).get("verdict"),
+                               row.get("heldout_improvement_raw_se_pct", 0.0))
 
 
 def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]:

@@ -30,6 +30,7 @@ TRAIN_FRACTION = 0.6
 MAX_FAMILIES = 3          # forward-search depth
 ALIAS_FLOORS = 0.2        # hypotheses closer than this many beat-average noise floors are tied
 BIC_DECISIVE = 10.0       # a BIC this much higher is 'very strong' evidence against (Kass and Raftery 1995)
+RAW_WORSE_Z = 2.0         # the raw held-out test fails a candidate worse by more than this many standard errors
 MAX_NFEV = 80             # least-squares iterations per fit (a good start is always given)
 # candidate fits run concurrently on this many threads: the machine's cores unless
 # COMPLIANCE_DIAG_THREADS (a positive integer; 1 = serial) says otherwise
@@ -188,6 +189,19 @@ class Engine:
         f.metrics = self.metrics(f)
         return f
 
+    def _raw_per_beat(self, f: Fit) -> np.ndarray:
+        """Each held-out beat's share of ``J_raw`` (the shares sum to it): per channel, the beat's sum of squared
+        residuals over the channel's held-out count and its weight."""
+        out = np.zeros(len(self.beats_held))
+        first = self.beats_held[0] if len(self.beats_held) else 0
+        for ch, r in f.resid.items():
+            x = r[self.held_mask]
+            ok = np.isfinite(x) & (self.beat[self.held_mask] >= first)
+            if ok.any():
+                b = self.beat[self.held_mask][ok] - first
+                out += np.bincount(b, x[ok] ** 2, minlength=out.size)[:out.size] / (ok.sum() * self.norm[ch] ** 2)
+        return out
+
     def _corr_time(self, f) -> float:
         """Samples per independent sample of the training residual (the worst output channel)."""
         resid = f.resid if isinstance(f, Fit) else f
@@ -265,6 +279,7 @@ class Engine:
         out["heldout_binned_se"] = np.concatenate([ses[ch] for ch in f.resid])
         out["J_floor"] = float(sum(out["heldout_floor_ms"][ch] / self.norm[ch] ** 2 for ch in f.resid))
         out["J_raw"] = float(sum((out["heldout_rms"][ch] / self.norm[ch]) ** 2 for ch in f.resid))
+        out["J_raw_per_beat"] = self._raw_per_beat(f)
         mse_train = 2.0 * f.cost / max(f.n_res, 1)
         n_eff = f.n_res / self.n_eff_factor
         out["aic"] = float(n_eff * np.log(mse_train) + 2 * len(f.names))
@@ -320,9 +335,13 @@ class Engine:
             imp = (jb - jc) / max(jb, mb["J_floor"]) if max(jb, mb["J_floor"]) > 0 else 0.0
             out["J_profiled"] = jc
         imp_raw = 1.0 - mc["J_raw"] / mb["J_raw"] if mb["J_raw"] > 0 else 0.0
+        # its standard error from the held-out beats' paired shares (the beats are the independent units)
+        share = (mb["J_raw_per_beat"] - mc["J_raw_per_beat"]) / mb["J_raw"] if mb["J_raw"] > 0 else np.zeros(1)
+        raw_se = float(np.std(share, ddof=1) * np.sqrt(share.size)) if share.size > 1 else 0.0
         d_bic = mc["bic"] - mb["bic"]
-        sig = passes_naming_tests(imp, imp_raw, d_bic, self.threshold["heldout_improvement"])
+        sig = passes_naming_tests(imp, imp_raw, d_bic, self.threshold["heldout_improvement"], raw_se=raw_se)
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
+                    "heldout_improvement_raw_se": raw_se,
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
         return out
 
@@ -345,8 +364,9 @@ class Engine:
         cmp["side_evidence"] = ev
         cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], cmp["heldout_improvement_raw"],
                                                  cmp["delta_bic"], self.threshold["heldout_improvement"],
-                                                 ev["verdict"])
-        if cmp["significant"] and not cmp["heldout_improvement_raw"] > 0.0:
+                                                 ev["verdict"], cmp.get("heldout_improvement_raw_se", 0.0))
+        if cmp["significant"] and not passes_raw_test(cmp["heldout_improvement_raw"],
+                                                      cmp.get("heldout_improvement_raw_se", 0.0)):
             cmp["raw_test_waived"] = True
 
     def run(self) -> Diagnosis:
@@ -593,17 +613,31 @@ class Profile:
 
 
 def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,
-                        verdict: str | None = None) -> bool:
+                        verdict: str | None = None, raw_se: float = 0.0) -> bool:
     """The naming tests, in the one place they are written (``Engine.compare``, ``Engine._side_evidence``, and
     the threshold's calibration, which asks with ``threshold=-inf`` what the other tests let through).
 
-    A held-out improvement (profiled) above the threshold, a lower BIC, and a lower raw held-out error; the
-    nominal's independent evidence (``verdict``), where there is any, vetoes a ``contradicted`` hypothesis and
-    stands in for the raw test when it ``supported`` it. ``improvement`` and ``threshold`` in the same unit.
+    A held-out improvement (profiled) above the threshold, a lower BIC, and a raw held-out error that is not
+    worse (``passes_raw_test``); the nominal's independent evidence (``verdict``), where there is any, vetoes a
+    ``contradicted`` hypothesis and stands in for the raw test when it ``supported`` it. ``improvement`` and
+    ``threshold`` in the same unit, as ``improvement_raw`` and ``raw_se``.
     """
     if verdict == "contradicted":
         return False
-    return bool(improvement > threshold and delta_bic < 0.0 and (improvement_raw > 0.0 or verdict == "supported"))
+    return bool(improvement > threshold and delta_bic < 0.0
+                and (passes_raw_test(improvement_raw, raw_se) or verdict == "supported"))
+
+
+def passes_raw_test(improvement_raw: float, raw_se: float = 0.0) -> bool:
+    """The raw held-out error is not worse: its improvement is above ``-RAW_WORSE_Z`` standard errors.
+
+    CHOICE (session 11): not worse beyond its uncertainty, where it was "lower". The raw test is there to
+    stop a hypothesis whose held-out replay goes astray (gas_polytropic 1004: -457 %), and a strict "lower"
+    is a coin toss for an effect whose held-out signal is a small part of the noise and of the calibration's
+    own drift (series_resistance 2903: -1.7 % +- 1.5 % with the profiled improvement at 69 %). The standard
+    error comes from the held-out beats' paired differences (``Engine.compare``); 0 (none known) is the
+    strict test."""
+    return bool(improvement_raw > -RAW_WORSE_Z * raw_se) if raw_se > 0.0 else bool(improvement_raw > 0.0)
 
 
 def _mask(n: int, windows) -> np.ndarray:
@@ -630,6 +664,7 @@ def _rank_row(a: Augmentation, f: Fit, cmp: dict, base: Fit, groups: dict) -> di
     return {"family": a.name, "variant": a.channel or "", "key": a.key, "applicable": True,
             "n_params": len(eff), "heldout_improvement_pct": 100.0 * cmp["heldout_improvement"],
             "heldout_improvement_raw_pct": 100.0 * cmp["heldout_improvement_raw"],
+            "heldout_improvement_raw_se_pct": 100.0 * cmp.get("heldout_improvement_raw_se", 0.0),
             "heldout_improvement_unprofiled_pct": 100.0 * cmp["heldout_improvement_unprofiled"],
             "delta_aic": cmp["delta_aic"], "delta_bic": cmp["delta_bic"], "significant": cmp["significant"],
             "parameters": eff, "aliases": [k for k in groups.get(a.key, []) if k != a.key],
