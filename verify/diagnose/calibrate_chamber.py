@@ -48,9 +48,9 @@ def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]
         d = eng.run()
         ranked = d.ranking[: len(eng.candidates)]
         best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
-        # CHOICE: the threshold is set on the candidates the other two tests would let through (a lower BIC
-        # and a lower raw held-out error, engine.compare): it is the last test between them and a name, so
-        # it must stop what they let through on records without an effect, not what they already stop.
+        # CHOICE: the threshold is set on the candidates the other two tests would let through (a lower BIC and
+        # a raw held-out error not worse beyond its standard error): it is the last test between them and a
+        # name, so it must stop what they let through on records without an effect, not what they already stop.
         gated = [r for r in ranked if would_pass_other_tests(r)]
         best_gated = max(gated, key=lambda r: r["heldout_improvement_pct"]) if gated else None
         rows.append({"seed": s, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100,
@@ -80,8 +80,8 @@ def main(argv: list[str] | None = None) -> int:
            f"{SEED0}-{SEED0 + args.n - 1}: random set points, pump and orifice, (estimate) parameters perturbed, "
            f"sensor noise and DAQ, RK4 x4 per tick); every chamber family fitted on the training beats, held-out "
            f"improvements profiled over the calibration's parameters within the training's uncertainty. Largest "
-           f"held-out improvement bought without an effect by a family that also lowered the BIC and the raw "
-           f"held-out error: "
+           f"held-out improvement bought without an effect by a family that also passed the BIC and raw "
+           f"held-out tests: "
            f"{100 * gated.max():.2f} % ({n_gated} of {args.n} records had such a family); by any family: "
            f"{100 * imps.max():.2f} % (median {100 * np.median(imps):.2f} %); threshold = max({FLOOR:.0%}, {MARGIN} "
            f"x the first) = {100 * thr:.2f} %. Unexplained: the final model's held-out chi2 per phase bin, "

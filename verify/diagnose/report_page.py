@@ -178,12 +178,13 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
         row = [r["family"], r["variant"], f"{r['heldout_improvement_pct']:.2f} %"]
         if profiled:
             row.append(f"{r['heldout_improvement_unprofiled_pct']:.2f} %")
-        rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f} %", r["delta_aic"], r["delta_bic"],
+        raw_se = f" +- {r['heldout_improvement_raw_se_pct']:.2f}" if r.get("heldout_improvement_raw_se_pct") else ""
+        rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f}{raw_se} %", r["delta_aic"], r["delta_bic"],
                            ("yes" if r["significant"] else "no") + _evidence(r), pv + ties(r)])
     head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
     head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(
-        rows, head + ["held-out improvement (raw)", "dAIC", "dBIC", "significant", "fitted effect parameters"]))
+        rows, head + ["held-out improvement (raw, +- its standard error)", "dAIC", "dBIC", "significant", "fitted effect parameters"]))
     if len(d["forward_search"]) > 1:
         srows = [[s["step"], s["added"] or "(stop: nothing significant)",
                   f"{100 * s['heldout_improvement']:.2f} %" if s.get("heldout_improvement") is not None else ""]
