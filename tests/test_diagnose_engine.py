@@ -379,3 +379,10 @@ def test_the_raw_held_out_test_fails_only_a_candidate_worse_beyond_its_standard_
     share = (base.metrics["J_raw_per_beat"] - cand.metrics["J_raw_per_beat"]) / base.metrics["J_raw"]
     assert np.isclose(share.sum(), cmp["heldout_improvement_raw"], rtol=1e-9)
     assert 0 < cmp["heldout_improvement_raw_se"] < abs(cmp["heldout_improvement_raw"])  # a planted effect: clear
+    # the ranking row and the page carry it
+    from verify.diagnose.report_page import fragment
+
+    d = eng.run()
+    row = next(r for r in d.ranking if r.get("key") == "series_resistance")
+    assert row["heldout_improvement_raw_se_pct"] > 0
+    assert f"{row['heldout_improvement_raw_pct']:.2f} +- {row['heldout_improvement_raw_se_pct']:.2f} %" in fragment(d, "")

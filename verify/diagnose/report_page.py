@@ -184,7 +184,8 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
     head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
     head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(
-        rows, head + ["held-out improvement (raw, +- its standard error)", "dAIC", "dBIC", "significant", "fitted effect parameters"]))
+        rows, head + ["held-out improvement (raw, +- its standard error)", "dAIC", "dBIC", "significant",
+                      "fitted effect parameters"]))
     if len(d["forward_search"]) > 1:
         srows = [[s["step"], s["added"] or "(stop: nothing significant)",
                   f"{100 * s['heldout_improvement']:.2f} %" if s.get("heldout_improvement") is not None else ""]
