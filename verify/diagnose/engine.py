@@ -193,13 +193,13 @@ class Engine:
         """Each held-out beat's share of ``J_raw`` (the shares sum to it): per channel, the beat's sum of squared
         residuals over the channel's held-out count and its weight."""
         out = np.zeros(len(self.beats_held))
-        first = self.beats_held[0] if len(self.beats_held) else 0
+        beat = self.beat[self.held_mask] - (self.beats_held[0] if len(self.beats_held) else 0)
         for ch, r in f.resid.items():
             x = r[self.held_mask]
-            ok = np.isfinite(x) & (self.beat[self.held_mask] >= first)
+            ok = np.isfinite(x) & (beat >= 0)
             if ok.any():
-                b = self.beat[self.held_mask][ok] - first
-                out += np.bincount(b, x[ok] ** 2, minlength=out.size)[:out.size] / (ok.sum() * self.norm[ch] ** 2)
+                ss = np.bincount(beat[ok], x[ok] ** 2, minlength=out.size)[:out.size]
+                out += ss / (ok.sum() * self.norm[ch] ** 2)
         return out
 
     def _corr_time(self, f) -> float:
@@ -362,11 +362,10 @@ class Engine:
         if ev is None:
             return
         cmp["side_evidence"] = ev
-        cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], cmp["heldout_improvement_raw"],
-                                                 cmp["delta_bic"], self.threshold["heldout_improvement"],
-                                                 ev["verdict"], cmp.get("heldout_improvement_raw_se", 0.0))
-        if cmp["significant"] and not passes_raw_test(cmp["heldout_improvement_raw"],
-                                                      cmp.get("heldout_improvement_raw_se", 0.0)):
+        raw, raw_se = cmp["heldout_improvement_raw"], cmp["heldout_improvement_raw_se"]
+        cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], raw, cmp["delta_bic"],
+                                                 self.threshold["heldout_improvement"], ev["verdict"], raw_se)
+        if cmp["significant"] and not passes_raw_test(raw, raw_se):
             cmp["raw_test_waived"] = True
 
     def run(self) -> Diagnosis:
