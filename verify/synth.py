@@ -20,7 +20,8 @@ Where the operating point cannot carry the effect at that size (at the top of
 its plausible range the imprint stays off it by more than a factor 2) the
 operating point is redrawn (``REDRAW_FACTOR``, ``MAX_REDRAWS``). An effect
 the (estimate) parameters can mimic is enlarged until a refit of them leaves
-half its drawn size (``Refit``, ``_floor``): concealed by the calibration.
+half its drawn size (``Refit``, ``_floor``), also once each beat is predicted
+from its own start (a quadratic per beat taken out): concealed by the calibration.
 
 The truth (effect, parameters, imprint) goes to ``truth.json`` BESIDE the
 recording, never into the recording or its sidecar. Never: import or call the
@@ -65,6 +66,16 @@ NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
 # enlarged until its footprint is target / REDRAW_FACTOR. Its imprint is then above the drawn size, but the
 # residual an engineer sees after calibrating is still below the noise: concealed by the calibration.
 # A record whose footprint already carries it is sized as before, bit for bit.
+# CHOICE (session 12, the per-beat floor): the floor holds for the *per-beat* footprint too. The diagnosis
+# predicts each beat from its measured start state, so a slow drift of the refit's residual is gone before any
+# family is tried: the orifice_law records, enlarged to a closed-loop footprint of 0.18-0.35 x noise, kept
+# 0.007-0.025 x noise once a quadratic per beat and channel was taken out (session 6, docs/synth.md). An
+# effect whose per-beat footprint (``per_beat_rms`` of the same refit's residual) is below 0.9 x target /
+# REDRAW_FACTOR, the floor's own tolerance, is enlarged further until it is target / REDRAW_FACTOR; a record
+# that already carries it is sized as before, bit for bit. What a per-beat prediction sees is then below the
+# noise, though a closed-loop replay of the whole record can show more (an orifice_law record: 2.5-6.5 x
+# noise, a slow drift). The quadratic stands for what a start state carries into a beat (a level and its
+# drift); it is the synth's own measure, not the diagnosis's shooting.
 FOOTPRINT_CHANNELS = NOISE_CHANNELS + ("u_valve_mV",)  # u: the diagnosis's input, so it is evidence too
 FOOTPRINT_STEP = 4  # every 4th logger sample (128 Hz): the refit directions are slower than 30 Hz
 FOOTPRINT_DF = 1e-4  # factor step of the refit's central-difference Jacobian
@@ -236,6 +247,25 @@ def _ratio(imp: dict, noise: dict) -> float:
     return max(imp[ch] / noise[ch] for ch in NOISE_CHANNELS)
 
 
+def beat_starts(q: np.ndarray) -> np.ndarray:
+    """Indices where a noiseless pump flow ``q`` leaves zero (it is exactly 0 in diastole): the beat starts.
+    The synth's own, from its own noiseless run: never the diagnosis's beat detection."""
+    on = q > 0.0
+    return np.flatnonzero(on[1:] & ~on[:-1]) + 1
+
+
+def per_beat_rms(x: np.ndarray, starts: np.ndarray) -> float:
+    """rms of ``x`` over its complete beats (``starts[k]`` to ``starts[k+1]``) with a least-squares quadratic in
+    time taken out of each: what is left of a residual once each beat is predicted from its own start
+    (the per-beat floor). NaN with no complete beat."""
+    parts = []
+    for a, b in zip(starts[:-1], starts[1:]):
+        seg = x[a:b]
+        t = np.linspace(-1.0, 1.0, seg.size)
+        parts.append(seg - np.polyval(np.polyfit(t, seg, 2), t))
+    return float(np.sqrt(np.mean(np.concatenate(parts) ** 2))) if parts else float("nan")
+
+
 class Refit:
     """What a refit of the (estimate) factors leaves of an imprint at one operating point: a bounded least-squares
     refit of the 7 PERTURB factors (to 1 +- 2u, as ``verify.synth_footprint`` bounds them) of the noiseless
@@ -255,6 +285,7 @@ class Refit:
         self.bench, self.noise, self.op, self.duration_s, self.seed = bench, true_bench.noise, op, duration_s, seed
         self.f0 = np.array([f[k] for k in PERTURB])
         self.ref = self.stack(ref)
+        self.beats = beat_starts(ref["q_in_Lmin"].to_numpy()[::FOOTPRINT_STEP])  # the pump is the same in every run
         self.bounds = (np.array([1.0 - 2.0 * u for u in PERTURB.values()]),
                        np.array([1.0 + 2.0 * u for u in PERTURB.values()]))
 
@@ -275,14 +306,22 @@ class Refit:
         b = replace(bench_with_factors(self.bench, self.op, dict(zip(PERTURB, map(float, x)))), noise=self.noise)
         return self.stack(_run(b, self.op, self.duration_s, self.seed, np.zeros(N_AUG), noise=False).logger)
 
-    def footprint(self, lo: pd.DataFrame) -> float:
+    def footprints(self, lo: pd.DataFrame) -> tuple[float, float]:
+        """What the refit leaves of ``lo``'s imprint: the largest rms over the measured channels, of the
+        residual as it is and with a quadratic per beat and channel taken out (``per_beat_rms``)."""
         from scipy.optimize import least_squares
 
         target = self.stack(lo)
         sol = least_squares(lambda x: self.model(x) - target, self.f0, jac=lambda x: self.jac,
                             bounds=self.bounds, x_scale=0.05, max_nfev=FOOTPRINT_NFEV)
         left = sol.fun.reshape(len(FOOTPRINT_CHANNELS), -1)
-        return float(max(np.sqrt(np.mean(left[i] ** 2)) for i in range(len(NOISE_CHANNELS))))
+        chans = range(len(NOISE_CHANNELS))
+        return (float(max(np.sqrt(np.mean(left[i] ** 2)) for i in chans)),
+                float(max(per_beat_rms(left[i], self.beats) for i in chans)))
+
+    def footprint(self, lo: pd.DataFrame) -> float:
+        """The closed-loop footprint alone (``footprints``' first)."""
+        return self.footprints(lo)[0]
 
 
 def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float, seed: int, sign: float,
@@ -307,22 +346,25 @@ def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float
 
 
 def _floor(fam: Family, slot: int, val: float, lo_val: pd.DataFrame, true_bench: Bench, op: dict,
-           duration_s: float, seed: int, goal: float, refit: Refit) -> tuple[float, float, pd.DataFrame]:
+           duration_s: float, seed: int, goal: float, refit: Refit, which: int = 0,
+           fps: tuple[float, float] | None = None, accept: float = 1.0) -> tuple[float, tuple[float, float], pd.DataFrame]:
     """``val`` (its noiseless run's logger ``lo_val``) enlarged within the plausible range until its footprint
-    (``Refit``) is ``goal`` x noise (+-10 %), if it is below that; the value, its footprint and its run's logger.
-    The footprint grows faster than the slot value once the refit's bounds bind, so the search is a power-law
-    secant inside a bracket, not a one-sided secant."""
+    (``Refit.footprints``: ``which`` 0 the closed-loop one, 1 the per-beat one) is ``goal`` x noise (+-10 %),
+    if it is below ``accept`` x goal; the value, both its footprints and its run's logger. ``fps``: both
+    footprints of ``val`` if they are known already. The footprint grows faster than the slot value once the
+    refit's bounds bind, so the search is a power-law secant inside a bracket, not a one-sided secant."""
     aug = np.zeros(N_AUG)
     last = {"lo": lo_val}
 
-    def fp_at(v: float) -> float:
+    def fp_at(v: float) -> tuple[float, float]:
         aug[slot] = v
         last["lo"] = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
-        return refit.footprint(last["lo"])
+        return refit.footprints(last["lo"])
 
-    fp = refit.footprint(lo_val)
-    if fp >= goal or fp <= 0 or not math.isfinite(fp):
-        return val, fp, lo_val
+    fps = refit.footprints(lo_val) if fps is None else fps
+    fp = fps[which]
+    if fp >= accept * goal or fp <= 0 or not math.isfinite(fp):
+        return val, fps, lo_val
     lo, fp_lo, hi, fp_hi = abs(val), fp, None, None
     mag = abs(val)
     for _ in range(8):
@@ -331,14 +373,15 @@ def _floor(fam: Family, slot: int, val: float, lo_val: pd.DataFrame, true_bench:
         else:
             power = math.log(fp_hi / fp_lo) / math.log(hi / lo)
             mag = lo * (goal / fp_lo) ** (1.0 / max(power, 0.1))
-        fp = fp_at(mag * np.sign(val))
+        fps = fp_at(mag * np.sign(val))
+        fp = fps[which]
         if 0.9 * goal <= fp <= 1.1 * goal or (fp < goal and mag >= fam.hi):
             break
         if fp < goal:
             lo, fp_lo = mag, fp
         else:
             hi, fp_hi = mag, fp
-    return float(mag * np.sign(val)), fp, last["lo"]
+    return float(mag * np.sign(val)), fps, last["lo"]
 
 
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
@@ -381,19 +424,24 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
             ref = _run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger
             val, imp, lo = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise, ref)
             sized = target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR
-            fp, enlarged = None, False
+            fp, fp_beat, enlarged = None, None, False
             if sized and footprint_floor:
                 refit = Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
                 goal = target / REDRAW_FACTOR
-                new, fp, lo = _floor(fam, slot, val, lo, true_bench, op, duration_s, seed, goal, refit)
+                new, fps, lo = _floor(fam, slot, val, lo, true_bench, op, duration_s, seed, goal, refit)
+                # then what a prediction from each beat's start sees of that (the per-beat floor)
+                new, fps, lo = _floor(fam, slot, new, lo, true_bench, op, duration_s, seed, goal, refit, which=1,
+                                      fps=fps, accept=0.9)
                 if new != val:
                     enlarged, val, imp = True, new, _imprint_of(lo, ref)
-                sized = fp >= goal * 0.9
+                fp, fp_beat = fps
+                sized = fp_beat >= goal * 0.9
             if sized:
                 break
         truth.update(operating=op, perturbed=perturbed, operating_redraws=redraw)
         if fp is not None:
-            truth.update(footprint_rel_noise_refit=fp, footprint_enlarged=enlarged)
+            truth.update(footprint_rel_noise_refit=fp, footprint_beat_rel_noise_refit=fp_beat,
+                         footprint_enlarged=enlarged)
         aug[slot] = val
         params = {fam.param: float(val)}
         if effect == "sensor_gain_offset":
@@ -418,9 +466,9 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                   "uncertainty, float controller, sensor noise, 512 Hz logger and DAQ. If a left-out effect was "
                   "planted it is concealed: sized so its imprint (difference of noiseless runs with and "
                   "without it) stays below each measured channel's sensor noise, or, where a calibration of "
-                  "the estimate parameters absorbs most of it, so that what such a calibration leaves does; "
-                  "the loop regulates the volume it would disturb. What was planted is only in truth.json "
-                  "beside this file."),
+                  "the estimate parameters absorbs most of it, so that what such a calibration leaves of each "
+                  "beat does; the loop regulates the volume it would disturb. What was planted is only in "
+                  "truth.json beside this file."),
     }
     return Synth(recording=rec, sidecar=sidecar, truth=truth)
 
