@@ -129,3 +129,4 @@ def test_cli_says_what_a_recalibration_leaves_and_whether_the_effect_was_enlarge
     truth = json.loads((tmp_path / "truth.json").read_text())
     assert truth["footprint_enlarged"] and "enlarged" in out
     assert f"{truth['footprint_rel_noise_refit']:.2f} x noise left after a recalibration" in out
+    assert f"({truth['footprint_beat_rel_noise_refit']:.2f} once a quadratic per beat is taken out)" in out

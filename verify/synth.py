@@ -20,8 +20,7 @@ Where the operating point cannot carry the effect at that size (at the top of
 its plausible range the imprint stays off it by more than a factor 2) the
 operating point is redrawn (``REDRAW_FACTOR``, ``MAX_REDRAWS``). An effect
 the (estimate) parameters can mimic is enlarged until a refit of them leaves
-half its drawn size (``Refit``, ``_floor``), also once each beat is predicted
-from its own start (a quadratic per beat taken out): concealed by the calibration.
+half its drawn size (``Refit``, ``_floor``): concealed by the calibration.
 
 The truth (effect, parameters, imprint) goes to ``truth.json`` BESIDE the
 recording, never into the recording or its sidecar. Never: import or call the
@@ -66,16 +65,17 @@ NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
 # enlarged until its footprint is target / REDRAW_FACTOR. Its imprint is then above the drawn size, but the
 # residual an engineer sees after calibrating is still below the noise: concealed by the calibration.
 # A record whose footprint already carries it is sized as before, bit for bit.
-# CHOICE (session 12, the per-beat floor): the floor holds for the *per-beat* footprint too. The diagnosis
-# predicts each beat from its measured start state, so a slow drift of the refit's residual is gone before any
-# family is tried: the orifice_law records, enlarged to a closed-loop footprint of 0.18-0.35 x noise, kept
-# 0.007-0.025 x noise once a quadratic per beat and channel was taken out (session 6, docs/synth.md). An
-# effect whose per-beat footprint (``per_beat_rms`` of the same refit's residual) is below 0.9 x target /
-# REDRAW_FACTOR, the floor's own tolerance, is enlarged further until it is target / REDRAW_FACTOR; a record
-# that already carries it is sized as before, bit for bit. What a per-beat prediction sees is then below the
-# noise, though a closed-loop replay of the whole record can show more (an orifice_law record: 2.5-6.5 x
-# noise, a slow drift). The quadratic stands for what a start state carries into a beat (a level and its
-# drift); it is the synth's own measure, not the diagnosis's shooting.
+# The per-beat footprint (session 12): the same refit's residual with a quadratic per beat and channel taken out
+# (``per_beat_rms``), recorded beside the closed-loop one (``footprint_beat_rel_noise_refit``). The diagnosis
+# predicts each beat from its measured start state, so a slow drift of the state is gone before any family is
+# tried: the orifice_law records, enlarged to a closed-loop footprint of 0.18-0.35 x noise, keep 0.006-0.025 x
+# noise per beat. CHOICE: it is an analysis figure, and the benchmark is not sized by it. As a floor
+# (``synthesize(..., per_beat_floor=True)``: an effect whose per-beat footprint is below 0.9 x target /
+# REDRAW_FACTOR, the floor's own tolerance, enlarged until it is target / REDRAW_FACTOR) it named all five
+# orifice_law records, but the quadratic also takes out what the diagnosis does see: the smooth within-beat
+# shape of an instantaneous effect (R_s*Q_in, k3*w^3) or of a reading off by a gain, so it enlarged those
+# 1.2-7 x past the concealment the imprint sizing gives them (docs/synth.md). A faithful per-beat measure
+# replays the nominal plant from the true state at each beat start on the logged command: not built yet.
 FOOTPRINT_CHANNELS = NOISE_CHANNELS + ("u_valve_mV",)  # u: the diagnosis's input, so it is evidence too
 FOOTPRINT_STEP = 4  # every 4th logger sample (128 Hz): the refit directions are slower than 30 Hz
 FOOTPRINT_DF = 1e-4  # factor step of the refit's central-difference Jacobian
@@ -256,8 +256,8 @@ def beat_starts(q: np.ndarray) -> np.ndarray:
 
 def per_beat_rms(x: np.ndarray, starts: np.ndarray) -> float:
     """rms of ``x`` over its complete beats (``starts[k]`` to ``starts[k+1]``) with a least-squares quadratic in
-    time taken out of each: what is left of a residual once each beat is predicted from its own start
-    (the per-beat floor). NaN with no complete beat."""
+    time taken out of each: a proxy of what is left of a residual once each beat is predicted from its own
+    start (the per-beat footprint above). NaN with no complete beat."""
     parts = []
     for a, b in zip(starts[:-1], starts[1:]):
         seg = x[a:b]
@@ -347,7 +347,8 @@ def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float
 
 def _floor(fam: Family, slot: int, val: float, lo_val: pd.DataFrame, true_bench: Bench, op: dict,
            duration_s: float, seed: int, goal: float, refit: Refit, which: int = 0,
-           fps: tuple[float, float] | None = None, accept: float = 1.0) -> tuple[float, tuple[float, float], pd.DataFrame]:
+           fps: tuple[float, float] | None = None,
+           accept: float = 1.0) -> tuple[float, tuple[float, float], pd.DataFrame]:
     """``val`` (its noiseless run's logger ``lo_val``) enlarged within the plausible range until its footprint
     (``Refit.footprints``: ``which`` 0 the closed-loop one, 1 the per-beat one) is ``goal`` x noise (+-10 %),
     if it is below ``accept`` x goal; the value, both its footprints and its run's logger. ``fps``: both
@@ -386,7 +387,7 @@ def _floor(fam: Family, slot: int, val: float, lo_val: pd.DataFrame, true_bench:
 
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
                size_rel_noise: float | None = None, logger_input_noise: bool = True,
-               footprint_floor: bool = True) -> Synth:
+               footprint_floor: bool = True, per_beat_floor: bool = False) -> Synth:
     """One synthetic recording with ``effect`` (a FAMILIES name or 'none') planted, and its truth.
 
     ``size_rel_noise`` overrides the seeded concealed size (imprint rms / noise rms), e.g. for a
@@ -395,7 +396,9 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
     nothing else (the same seed gives the same plant, sensor noise and effect): an experiment on
     how much of the diagnosis's error floor those inputs cause (verify.diagnose.replay_floor).
     ``footprint_floor=False`` sizes by the imprint alone, as before session 6 (no enlargement of an
-    effect the calibration absorbs): for measuring what a calibration absorbs.
+    effect the calibration absorbs): for measuring what a calibration absorbs. ``per_beat_floor=True``
+    (an experiment, not the benchmark's sizing: see the per-beat CHOICE above) holds the floor for the
+    per-beat footprint too.
     """
     check_effect(effect)
     if not (5.0 <= duration_s <= 3600.0):
@@ -429,13 +432,13 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                 refit = Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
                 goal = target / REDRAW_FACTOR
                 new, fps, lo = _floor(fam, slot, val, lo, true_bench, op, duration_s, seed, goal, refit)
-                # then what a prediction from each beat's start sees of that (the per-beat floor)
-                new, fps, lo = _floor(fam, slot, new, lo, true_bench, op, duration_s, seed, goal, refit, which=1,
-                                      fps=fps, accept=0.9)
+                if per_beat_floor:  # then what a prediction from each beat's start sees of that (the experiment)
+                    new, fps, lo = _floor(fam, slot, new, lo, true_bench, op, duration_s, seed, goal, refit,
+                                          which=1, fps=fps, accept=0.9)
                 if new != val:
                     enlarged, val, imp = True, new, _imprint_of(lo, ref)
                 fp, fp_beat = fps
-                sized = fp_beat >= goal * 0.9
+                sized = (fp_beat if per_beat_floor else fp) >= goal * 0.9
             if sized:
                 break
         truth.update(operating=op, perturbed=perturbed, operating_redraws=redraw)
@@ -466,9 +469,9 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                   "uncertainty, float controller, sensor noise, 512 Hz logger and DAQ. If a left-out effect was "
                   "planted it is concealed: sized so its imprint (difference of noiseless runs with and "
                   "without it) stays below each measured channel's sensor noise, or, where a calibration of "
-                  "the estimate parameters absorbs most of it, so that what such a calibration leaves of each "
-                  "beat does; the loop regulates the volume it would disturb. What was planted is only in "
-                  "truth.json beside this file."),
+                  "the estimate parameters absorbs most of it, so that what such a calibration leaves does; "
+                  "the loop regulates the volume it would disturb. What was planted is only in truth.json "
+                  "beside this file."),
     }
     return Synth(recording=rec, sidecar=sidecar, truth=truth)
 

@@ -12,6 +12,9 @@ refitted (within twice their uncertainty) by this module's own least squares on
 p_fluid, p_air, w and the valve command u, each relative to its noise (u: the
 read-back's). ``footprint_rel_noise`` is the largest rms over p_fluid, p_air, w,
 as ``size_rel_noise`` is for the imprint; u's is reported beside it.
+``footprint_beat_rel_noise`` is the same refit's residual with a quadratic per
+beat and channel taken out (``verify.synth.per_beat_rms``): what is left once
+each beat is predicted from its own start, the measure of the synth's per-beat floor.
 
 CHOICE: closed loop, not a replay on the logged commands as the diagnosis does:
 an open-loop replay of a whole record drifts (an air leak integrates to hundreds
@@ -44,7 +47,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
                          footprint_floor=footprint_floor).truth
     if effect == "none":
         zero = {ch: 0.0 for ch in synth.FOOTPRINT_CHANNELS}
-        return {"footprint_rel_noise": 0.0, "footprint_rel_noise_by_channel": zero,
+        return {"footprint_rel_noise": 0.0, "footprint_beat_rel_noise": 0.0, "footprint_rel_noise_by_channel": zero,
                 "imprint_rel_noise_by_channel": dict(zero), "size_rel_noise": 0.0, "refit_factors": {},
                 "true_factors": {}}
     aug = np.zeros(N_AUG)
@@ -64,6 +67,8 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
     res, res0 = sol.fun.reshape(len(chans), -1), r0.reshape(len(chans), -1)
     rel = {ch: float(np.sqrt(np.mean(res[i] ** 2))) for i, ch in enumerate(chans)}
     return {"footprint_rel_noise": max(rel[ch] for ch in synth.NOISE_CHANNELS),
+            "footprint_beat_rel_noise": max(synth.per_beat_rms(res[i], refit.beats)
+                                            for i, ch in enumerate(chans) if ch in synth.NOISE_CHANNELS),
             "footprint_rel_noise_by_channel": rel,
             "imprint_rel_noise_by_channel": {ch: float(np.sqrt(np.mean(res0[i] ** 2))) for i, ch in enumerate(chans)},
             "size_rel_noise": t["size_rel_noise"],
@@ -74,6 +79,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
 def _row_footprint(row: dict) -> dict:
     fp = footprint(row["effect"], int(row["seed"]), float(row["duration_s"]))
     return dict(row, footprint_rel_noise=fp["footprint_rel_noise"],
+                footprint_beat_rel_noise=fp["footprint_beat_rel_noise"],
                 footprint_u_rel_noise=fp["footprint_rel_noise_by_channel"]["u_valve_mV"])
 
 

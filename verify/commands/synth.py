@@ -31,6 +31,8 @@ def _run(args: argparse.Namespace) -> int:
     t = s.truth
     size = t.get("size_rel_noise", 0.0)
     left = (f", {t['footprint_rel_noise_refit']:.2f} x noise left after a recalibration"
+            + (f" ({t['footprint_beat_rel_noise_refit']:.2f} once a quadratic per beat is taken out)"
+               if t.get("footprint_beat_rel_noise_refit") is not None else "")
             + (" (enlarged: a recalibration absorbs most of it)" if t.get("footprint_enlarged") else "")
             if "footprint_rel_noise_refit" in t else "")
     print(f"wrote {path} ({len(s.recording)} rows) and {path.parent / 'truth.json'}; effect {args.effect}"
