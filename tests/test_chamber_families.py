@@ -354,15 +354,33 @@ def test_benchmark_log_with_a_bad_line_names_file_and_line(tmp_path, line, where
     assert str(log) in str(e.value) and where in str(e.value)
 
 
-def test_benchmark_score_adds_a_footprint_curve_only_for_rows_that_have_one():
+def test_benchmark_score_adds_a_footprint_curve_only_when_every_effect_row_has_one():
     from verify.benchmarks.diagnose_chamber import score
 
-    rows = [_row("air_leak", 1), _row("orifice_law", 2), _row("orifice_law", 3)]
+    rows = [_row("air_leak", 1), _row("orifice_law", 2), _row("orifice_law", 3), _row("none", 4)]
     rows[1].update(correct=False, named="none", footprint_rel_noise=0.02)
     rows[2].update(correct=True, footprint_rel_noise=0.3)
+    assert "chamber_detection_curve_footprint" not in score(rows)  # air_leak 1 has none: a curve of some rows
+    rows[0].update(footprint_rel_noise=250.0)  # an enlarged orifice_law record's size: in the top bin
     curve = score(rows)["chamber_detection_curve_footprint"]
-    assert [(c["n"], c["accuracy"]) for c in curve] == [(1, 0.0), (0, None), (0, None), (1, 1.0)]
-    assert "chamber_detection_curve_footprint" not in score(rows[:1])
+    assert [(c["n"], c["accuracy"]) for c in curve] == [(1, 0.0), (0, None), (0, None), (2, 1.0)]
+    assert "chamber_detection_curve_footprint_beat" not in score(rows)
+
+
+def test_benchmark_score_adds_the_synths_closed_loop_and_per_beat_footprint_curves():
+    from verify.benchmarks.diagnose_chamber import score
+
+    rows = [_row("air_leak", 1), _row("orifice_law", 2), _row("orifice_law", 3), _row("none", 4)]
+    for r, closed, beat in zip(rows, (0.3, 0.21, 6.5), (0.15, 0.07, 0.34)):
+        r.update(footprint_rel_noise_refit=closed, footprint_beat_rel_noise_refit=beat)
+    rows[1].update(correct=False, named="none")
+    out = score(rows)
+    assert [(c["n"], c["accuracy"]) for c in out["chamber_detection_curve_footprint_refit"]] == [
+        (0, None), (0, None), (0, None), (3, 2 / 3)]
+    assert [(c["n"], c["accuracy"]) for c in out["chamber_detection_curve_footprint_beat"]] == [
+        (0, None), (1, 0.0), (1, 1.0), (1, 1.0)]
+    rows[2]["footprint_beat_rel_noise_refit"] = None  # a row from before the per-beat floor
+    assert "chamber_detection_curve_footprint_beat" not in score(rows)
 
 
 def test_benchmark_score_of_a_bad_log_exits_2_naming_the_file(tmp_path):

@@ -109,6 +109,8 @@ def case_row(r: dict) -> dict:
             "size_rel_noise": r["truth"]["size_rel_noise"], "seconds": round(r["timing_s"], 1),
             "duration_s": r["truth"]["duration_s"], "operating_redraws": r["truth"].get("operating_redraws", 0),
             "footprint_enlarged": bool(r["truth"].get("footprint_enlarged", False)),
+            "footprint_rel_noise_refit": r["truth"].get("footprint_rel_noise_refit"),
+            "footprint_beat_rel_noise_refit": r["truth"].get("footprint_beat_rel_noise_refit"),
             "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
                          if ok and eff != "none" else None),
             "ranking": compact_ranking(r.get("ranking")), "unexplained": r.get("unexplained"),
@@ -169,14 +171,21 @@ def score(rows: list[dict]) -> dict:
         "chamber_detection_curve": _curve(eff_rows, "size_rel_noise", SIZE_BINS), "chamber_cases": rows,
         "chamber_cases_run": {"effect": len(eff_rows), "none": len(none_rows)},
     }
-    with_fp = [r for r in eff_rows if r.get("footprint_rel_noise") is not None]
-    if with_fp:  # rows from verify.synth_footprint: accuracy against what a recalibration leaves of the effect
-        out["chamber_detection_curve_footprint"] = _curve(with_fp, "footprint_rel_noise", FOOTPRINT_BINS)
+    # Accuracy against what a recalibration leaves of the effect, only where every effect row has the figure (a
+    # curve of some rows would mix records): verify.synth_footprint's full refit (closed loop), the synth's own
+    # chord refit (closed loop), and that refit per beat (what a prediction from each beat's start can see).
+    for key, fig in (("chamber_detection_curve_footprint", "footprint_rel_noise"),
+                     ("chamber_detection_curve_footprint_refit", "footprint_rel_noise_refit"),
+                     ("chamber_detection_curve_footprint_beat", "footprint_beat_rel_noise_refit")):
+        if eff_rows and all(r.get(fig) is not None for r in eff_rows):
+            out[key] = _curve(eff_rows, fig, FOOTPRINT_BINS)
     return out
 
 
-SIZE_BINS = (0.0, 0.4, 0.55, 0.7, 10.0)  # imprint / noise (the synth draws 0.3-0.7)
-FOOTPRINT_BINS = (0.0, 0.05, 0.1, 0.2, 10.0)  # footprint / noise
+# imprint / noise (the synth draws 0.3-0.7; an enlarged orifice_law record reaches 300); the top edge a
+# finite number so the curve stays plain JSON
+SIZE_BINS = (0.0, 0.4, 0.55, 0.7, 1e6)
+FOOTPRINT_BINS = (0.0, 0.05, 0.1, 0.2, 1e6)  # footprint / noise
 
 
 def _curve(rows: list[dict], key: str, bins: Sequence[float]) -> list[dict]:

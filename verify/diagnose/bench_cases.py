@@ -19,12 +19,17 @@ from typing import Callable, Sequence
 
 def diagnose_case(effect: str, seed: int, duration_s: float) -> dict:
     """Synthesise one recording and diagnose it: the diagnosis's summary and the truth."""
+    from verify.synth import synthesize
+
+    return diagnose_synth(synthesize(effect, seed, duration_s), effect, seed)
+
+
+def diagnose_synth(syn, effect: str, seed: int) -> dict:
+    """The chamber diagnosis of one synthesised recording (``verify.synth.Synth``): its summary and the truth."""
     from ref.recording import Recording
     from verify.diagnose.engine import diagnose
     from verify.diagnose.nominal.chamber import Chamber
-    from verify.synth import synthesize
 
-    syn = synthesize(effect, seed, duration_s)
     d = diagnose(Recording(syn.recording, syn.sidecar, f"synth-{effect}-{seed}"), Chamber())
     keep = ("key", "heldout_improvement_pct", "heldout_improvement_raw_pct", "heldout_improvement_raw_se_pct",
             "heldout_improvement_unprofiled_pct",

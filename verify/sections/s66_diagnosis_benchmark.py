@@ -71,6 +71,10 @@ def build(ctx) -> str:
     curves = {"imprint / noise (the synth's size)": s["chamber_detection_curve"]}
     if "chamber_detection_curve_footprint" in s:
         curves["footprint / noise (left after recalibration)"] = s["chamber_detection_curve_footprint"]
+    elif "chamber_detection_curve_footprint_refit" in s:  # the synth's chord refit where no full one was run
+        curves["footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_refit"]
+    if "chamber_detection_curve_footprint_beat" in s:
+        curves["per-beat footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_beat"]
     fig = ctx.figure(_curve_figure(curves), "diag_chamber_benchmark", "Chamber benchmark: detection curves")
     intro = (f"<p>{html.escape(meta['setup'])}: {len(rows)} cases, run on commit "
              f"{html.escape(meta['commit'])} ({html.escape(meta['date'])}, {html.escape(meta['machine'])}). "
