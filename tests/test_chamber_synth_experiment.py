@@ -57,3 +57,15 @@ def test_same_recording_needs_every_part_of_the_truth():
     for change in ({"parameters": {"C": 2.0000001}}, {"size_rel_noise": 0.51}, {"operating_redraws": 1},
                    {"footprint_enlarged": True}):
         assert not exp.same_recording(dict(truth, **change), row), change
+
+
+def test_a_bad_log_to_resume_is_an_error_naming_the_file_and_line(tmp_path):
+    import pytest
+
+    from ref.errors import KitError
+
+    log = tmp_path / "log.jsonl"
+    log.write_text('{"effect": "air_leak"\n')
+    with pytest.raises(KitError) as e:
+        exp.run_experiment({}, [_row("air_leak", 2, "air_leak", 0.5, {"C": 2.0})], log, workers=1)
+    assert str(log) in str(e.value) and "row 1" in str(e.value)

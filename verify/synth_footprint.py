@@ -14,7 +14,7 @@ read-back's). ``footprint_rel_noise`` is the largest rms over p_fluid, p_air, w,
 as ``size_rel_noise`` is for the imprint; u's is reported beside it.
 ``footprint_beat_rel_noise`` is the same refit's residual with a quadratic per
 beat and channel taken out (``verify.synth.per_beat_rms``): what is left once
-each beat is predicted from its own start, the measure of the synth's per-beat floor.
+each beat is predicted from its own start (a proxy: ``verify.synth``'s per-beat footprint).
 
 CHOICE: closed loop, not a replay on the logged commands as the diagnosis does:
 an open-loop replay of a whole record drifts (an air leak integrates to hundreds

@@ -9,8 +9,9 @@ deterministic; the others are diagnosed as the benchmark diagnoses them
 and carries the synth's footprint figures. Cheap where an option changes few
 recordings; the committed benchmark is never rewritten.
 
-``python -m verify.benchmarks.chamber_synth_experiment --per-beat-floor OUT``
-wrote ``data/benchmarks/chamber_per_beat_floor.jsonl`` (session 12).
+``python -m verify.benchmarks.chamber_synth_experiment --per-beat-floor OUT`` runs
+the per-beat floor experiment; ``data/benchmarks/chamber_per_beat_floor.jsonl``
+(session 12) is the rows of an equivalent run, whose ``.json`` says how it was made.
 CHOICE: the committed rows must come from the engine in use; this module cannot
 check that, so the committed log's commit is named in the output's metadata.
 """
@@ -60,9 +61,11 @@ def run_experiment(options: dict, committed: list[dict], log: str | Path | None 
                    workers: int = 2) -> list[dict]:
     """Every committed row under ``options``, in the committed order. ``log`` gets each row as it is done
     (whole lines), and a run given an existing log resumes it."""
+    from verify.benchmarks.diagnose_chamber import read_log
+
     done = {}
-    if log and os.path.exists(log):
-        done = {(r["effect"], r["seed"]): r for r in map(json.loads, Path(log).read_text().splitlines()) if r}
+    if log and os.path.exists(log):  # a bad line is an error naming the file and line (read_log)
+        done = {(r["effect"], r["seed"]): r for r in read_log(log)}
     todo = [r for r in committed if (r["effect"], r["seed"]) not in done]
 
     def keep(r: dict) -> None:
