@@ -270,7 +270,7 @@ class Refit:
     """What a refit of the (estimate) factors leaves of an imprint at one operating point: a bounded least-squares
     refit of the 7 PERTURB factors (to 1 +- 2u, as ``verify.synth_footprint`` bounds them) of the noiseless
     closed loop without the effect to the one with it, on FOOTPRINT_CHANNELS relative to noise.
-    ``footprint(logger)`` is the rms per measured channel (the largest) of its residual.
+    ``footprints(logger)`` is the rms per measured channel (the largest) of its residual, as it is and per beat.
 
     CHOICE: a chord method: the Jacobian is taken once, by central differences at 1e-4, and every trust-region
     step is a real closed-loop run (about 35 runs a footprint where ``verify.synth_footprint`` takes ~160).
@@ -318,10 +318,6 @@ class Refit:
         chans = range(len(NOISE_CHANNELS))
         return (float(max(np.sqrt(np.mean(left[i] ** 2)) for i in chans)),
                 float(max(per_beat_rms(left[i], self.beats) for i in chans)))
-
-    def footprint(self, lo: pd.DataFrame) -> float:
-        """The closed-loop footprint alone (``footprints``' first)."""
-        return self.footprints(lo)[0]
 
 
 def _size(fam: Family, slot: int, true_bench: Bench, op: dict, duration_s: float, seed: int, sign: float,
