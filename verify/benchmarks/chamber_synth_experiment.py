@@ -48,13 +48,7 @@ def experiment_case(row: dict, options: dict) -> dict:
     figures = {k: syn.truth.get(k) for k in FIGURES}
     if same_recording(syn.truth, row):
         return dict(row, **figures, reused=True)
-    return dict(case_row(diagnose_synth(syn, eff, seed)), **figures, reused=False)
-
-
-def _init() -> None:
-    import verify.diagnose.engine as engine
-
-    engine.FIT_THREADS = 1  # one core per case, as the benchmark's workers
+    return dict(case_row(diagnose_synth(syn, eff, seed)), reused=False)  # case_row has the figures
 
 
 def run_experiment(options: dict, committed: list[dict], log: str | Path | None = None,
@@ -80,7 +74,9 @@ def run_experiment(options: dict, committed: list[dict], log: str | Path | None 
         for r in todo:
             keep(experiment_case(r, options))
     else:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_init) as pool:
+        from verify.diagnose.bench_cases import worker_init
+
+        with ProcessPoolExecutor(max_workers=workers, initializer=worker_init) as pool:
             for r in pool.map(experiment_case, todo, [options] * len(todo)):
                 keep(r)
     return [done[(r["effect"], r["seed"])] for r in committed]

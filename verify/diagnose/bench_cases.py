@@ -40,7 +40,8 @@ def diagnose_synth(syn, effect: str, seed: int) -> dict:
             "unexplained": sorted((d.unexplained or {}).keys())}
 
 
-def _worker_init() -> None:
+def worker_init() -> None:
+    """A case worker's set-up (also ``verify.benchmarks.chamber_synth_experiment``'s)."""
     import verify.diagnose.engine as engine
 
     engine.FIT_THREADS = 1  # one core per case: the pool is the parallelism
@@ -57,7 +58,7 @@ def run_cases(cases: Sequence[tuple[str, int]], duration_s: float, workers: int 
             if progress:
                 progress(out[-1])
         return out
-    with ProcessPoolExecutor(max_workers=n, initializer=_worker_init) as pool:
+    with ProcessPoolExecutor(max_workers=n, initializer=worker_init) as pool:
         futs = [pool.submit(diagnose_case, eff, seed, duration_s) for eff, seed in cases]
         out = []
         for f in futs:
