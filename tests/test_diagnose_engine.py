@@ -329,12 +329,12 @@ def test_independent_evidence_decides_a_tie_vetoes_a_contradiction_and_stands_in
 
 
 def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibration_share():
-    """passes_naming_tests is what compare, _side_evidence and calibrate_chamber apply: every test must hold,
+    """passes_naming_tests is what compare, _side_evidence and both calibrations (null_runs) apply: every test must hold,
     a contradiction vetoes, support stands in for the raw test only; and on the committed chamber benchmark
     (written by the engine before the rules were gathered into it) it gives every ranking row's verdict."""
     import json
 
-    from verify.diagnose.calibrate_chamber import would_pass_other_tests
+    from verify.diagnose.null_runs import would_pass_other_tests
     from verify.diagnose.engine import THRESHOLD_DIR, passes_naming_tests
 
     ok = dict(improvement=0.2, improvement_raw=0.01, delta_bic=-5.0, threshold=0.05)
@@ -386,3 +386,50 @@ def test_the_raw_held_out_test_fails_only_a_candidate_worse_beyond_its_standard_
     row = next(r for r in d.ranking if r.get("key") == "series_resistance")
     assert row["heldout_improvement_raw_se_pct"] > 0
     assert f"{row['heldout_improvement_raw_pct']:.2f} +- {row['heldout_improvement_raw_se_pct']:.2f} %" in fragment(d, "")
+
+
+def _null_ranking_row(key, imp_pct, raw_pct, d_bic, se_pct=0.5, verdict=None):
+    row = {"key": key, "heldout_improvement_pct": imp_pct, "heldout_improvement_raw_pct": raw_pct,
+           "heldout_improvement_raw_se_pct": se_pct, "delta_bic": d_bic}
+    if verdict:
+        row["side_evidence"] = {"verdict": verdict}
+    return row
+
+
+def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_through():
+    """null_runs: the best family overall and the best of those passing the BIC and raw tests are told apart;
+    the threshold is the margin over the second, floored; a contradicted candidate never counts."""
+    from types import SimpleNamespace
+
+    from verify.diagnose.null_runs import gated_threshold, null_row
+
+    ranking = [_null_ranking_row("a", 30.0, 1.0, +4.0),            # a big improvement the BIC stops
+               _null_ranking_row("b", 8.0, -3.0, -6.0, se_pct=0.5),  # raw worse by 6 standard errors
+               _null_ranking_row("c", 6.0, 0.2, -2.0),              # passes both
+               _null_ranking_row("d", 7.0, 0.3, -9.0, verdict="contradicted"),
+               _null_ranking_row("e", 99.0, 5.0, -50.0)]            # a later step's row: not a candidate
+    row = null_row(7, SimpleNamespace(ranking=ranking), 4)
+    assert row == {"seed": 7, "best_family": "a", "best_improvement": 0.30, "best_gated_family": "c",
+                   "best_gated_improvement": 0.06}
+    none_pass = null_row(8, SimpleNamespace(ranking=ranking[:2]), 2)
+    assert none_pass["best_gated_family"] is None and none_pass["best_gated_improvement"] == 0.0
+    assert gated_threshold([row, none_pass], floor=0.02, margin=1.5) == pytest.approx(0.09)
+    assert gated_threshold([none_pass], floor=0.02, margin=1.5) == 0.02
+
+
+def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_null_runs():
+    """thresholds/*.json were written by calibrate and calibrate_chamber: each held-out threshold is the gated
+    rule on the per-seed rows it keeps, and its text states the same figure."""
+    import json
+
+    from verify.diagnose import calibrate, calibrate_chamber
+    from verify.diagnose.engine import THRESHOLD_DIR
+    from verify.diagnose.null_runs import gated_threshold
+
+    for name, mod in (("windkessel2.json", calibrate), ("chamber.json", calibrate_chamber)):
+        j = json.loads((THRESHOLD_DIR / name).read_text())
+        rows = j["null_runs"]
+        assert len(rows) >= 8 and all("best_gated_improvement" in r for r in rows), name
+        thr = gated_threshold(rows, mod.FLOOR, mod.MARGIN)
+        assert j["heldout_improvement"] == pytest.approx(thr, rel=1e-12), name
+        assert f"= {100 * thr:.2f} %" in j["how"], name

@@ -5,7 +5,8 @@ For each no-effect recording (synth_lumped: random Windkessel parameters and
 operating conditions, FDA-level noise and filtering, an RK4 0.25 ms
 integration unlike the diagnosis's Heun 4 ms) every applicable family is fitted
 and its held-out improvement recorded; the threshold is a margin above the
-largest improvement any family bought without an effect. Seeds 1000+ are used
+largest improvement bought without an effect by a family that passed the other
+naming tests (``null_runs``, as the chamber's calibration). Seeds 1000+ are used
 here; the benchmark uses seeds below 1000. Never: run at diagnosis time.
 """
 
@@ -19,9 +20,10 @@ import numpy as np
 from ref.atomic import write_json
 from verify.diagnose.engine import THRESHOLD_DIR, Engine
 from verify.diagnose.nominal.windkessel import Windkessel2
+from verify.diagnose.null_runs import gated_threshold, null_row, null_summary
 from verify.diagnose.synth_lumped import make_recording
 
-MARGIN = 1.5       # CHOICE: threshold = 1.5 x the largest null improvement (and at least 2 %)
+MARGIN = 1.5       # CHOICE: threshold = 1.5 x the largest gated null improvement (and at least 2 %)
 FLOOR = 0.02
 CHI2_MARGIN = 2.0  # CHOICE: unexplained when the held-out chi2 per bin is 2 x the largest null value
 SEED0 = 1000
@@ -35,9 +37,9 @@ def null_statistics(n: int, seed0: int = SEED0) -> list[dict]:
         eng = Engine(nominal, nominal.prepare(rec), threshold={"heldout_improvement": np.inf,
                                                                "unexplained_chi2": np.inf})
         d = eng.run()
-        best = max(d.ranking[: len(eng.candidates)], key=lambda r: r["heldout_improvement_pct"])
-        rows.append({"seed": s, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100,
-                     "chi2_nominal": float(d.fit["heldout_chi2_per_bin_before"][nominal.outputs[0]])})
+        row = null_row(s, d, len(eng.candidates))
+        row["chi2_nominal"] = float(d.fit["heldout_chi2_per_bin_before"][nominal.outputs[0]])
+        rows.append(row)
     return rows
 
 
@@ -47,17 +49,15 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     t0 = time.time()
     rows = null_statistics(args.n)
-    imps = np.array([r["best_improvement"] for r in rows])
     chi2 = np.array([r["chi2_nominal"] for r in rows])
-    thr = max(FLOOR, MARGIN * float(imps.max()))
+    thr = gated_threshold(rows, FLOOR, MARGIN)
     thr_chi2 = CHI2_MARGIN * float(chi2.max())
     how = (f"{args.n} synthetic Windkessel recordings without any effect (synth_lumped seeds "
            f"{SEED0}-{SEED0 + args.n - 1}: random R, C, P_venous and pump conditions, FDA-level noise and "
-           f"10/55 Hz filtering, RK4 at 0.25 ms); every applicable family fitted on the training beats. "
-           f"Largest held-out improvement of the beat-averaged residual (power removed over the larger of that power and its noise floor) bought without an effect: "
-           f"{100 * imps.max():.2f} % (median {100 * np.median(imps):.2f} %); threshold = max({FLOOR:.0%}, "
-           f"{MARGIN} x largest) = {100 * thr:.2f} %. Unexplained: held-out chi2 per phase bin of the "
-           f"nominal residual reached {chi2.max():.2f} without an effect; threshold {CHI2_MARGIN} x that.")
+           f"10/55 Hz filtering, RK4 at 0.25 ms); every applicable family fitted on the training beats; the "
+           f"held-out improvement is of the beat-averaged residual (power removed over the larger of that power "
+           f"and its noise floor). {null_summary(rows, FLOOR, MARGIN)} Unexplained: held-out chi2 per phase bin "
+           f"of the nominal residual reached {chi2.max():.2f} without an effect; threshold {CHI2_MARGIN} x that.")
     out = {"nominal": "windkessel2", "heldout_improvement": thr, "unexplained_chi2": thr_chi2, "how": how,
            "null_runs": rows, "seconds": round(time.time() - t0, 1)}
     write_json(THRESHOLD_DIR / "windkessel2.json", out)

@@ -19,22 +19,15 @@ import numpy as np
 
 from ref.atomic import write_json
 from ref.recording import Recording
-from verify.diagnose.engine import THRESHOLD_DIR, Engine, passes_naming_tests
+from verify.diagnose.engine import THRESHOLD_DIR, Engine
 from verify.diagnose.nominal.chamber import Chamber
+from verify.diagnose.null_runs import gated_threshold, null_row, null_summary
 from verify.synth import synthesize
 
 MARGIN = 1.25      # CHOICE: threshold = 1.25 x the largest null improvement (and at least 5 %)
 FLOOR = 0.05
 CHI2_MARGIN = 2.0
 SEED0 = 5000
-
-
-def would_pass_other_tests(row: dict) -> bool:
-    """A ranking row's candidate passes the naming tests other than the threshold (``engine.passes_naming_tests``
-    with no threshold, the row's side evidence included)."""
-    return passes_naming_tests(row["heldout_improvement_pct"], row["heldout_improvement_raw_pct"], row["delta_bic"],
-                               -np.inf, (row.get("side_evidence") or {}).get("verdict"),
-                               row.get("heldout_improvement_raw_se_pct", 0.0))
 
 
 def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]:
@@ -46,20 +39,11 @@ def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]
         eng = Engine(nominal, nominal.prepare(rec), threshold={"heldout_improvement": np.inf,
                                                                "unexplained_chi2": np.inf})
         d = eng.run()
-        ranked = d.ranking[: len(eng.candidates)]
-        best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
-        # CHOICE: the threshold is set on the candidates the other two tests would let through (a lower BIC and
-        # a raw held-out error not worse beyond its standard error): it is the last test between them and a
-        # name, so it must stop what they let through on records without an effect, not what they already stop.
-        gated = [r for r in ranked if would_pass_other_tests(r)]
-        best_gated = max(gated, key=lambda r: r["heldout_improvement_pct"]) if gated else None
-        rows.append({"seed": s, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100,
-                     "best_gated_family": best_gated["key"] if best_gated else None,
-                     "best_gated_improvement": best_gated["heldout_improvement_pct"] / 100 if best_gated else 0.0,
-                     "chi2_nominal": float(max(d.fit["heldout_chi2_per_bin_before"].values())),
-                     # the unexplained test's own statistic: the final model's profiled chi2
-                     "chi2_final_profiled": float(np.nanmax(list(d.fit["heldout_chi2_per_bin_after_profiled"]
-                                                                 .values())))})
+        row = null_row(s, d, len(eng.candidates))
+        row.update(chi2_nominal=float(max(d.fit["heldout_chi2_per_bin_before"].values())),
+                   # the unexplained test's own statistic: the final model's profiled chi2
+                   chi2_final_profiled=float(np.nanmax(list(d.fit["heldout_chi2_per_bin_after_profiled"].values()))))
+        rows.append(row)
         print(rows[-1], flush=True)
     return rows
 
@@ -71,20 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     t0 = time.time()
     rows = null_statistics(args.n, args.duration)
-    imps = np.array([r["best_improvement"] for r in rows])
-    gated = np.array([r["best_gated_improvement"] for r in rows])
-    n_gated = sum(r["best_gated_family"] is not None for r in rows)
     chi2 = np.array([r["chi2_final_profiled"] for r in rows])
-    thr = max(FLOOR, MARGIN * float(gated.max()))
+    thr = gated_threshold(rows, FLOOR, MARGIN)
     how = (f"{args.n} synthetic bench recordings of {args.duration:g} s without any effect (verify.synth seeds "
            f"{SEED0}-{SEED0 + args.n - 1}: random set points, pump and orifice, (estimate) parameters perturbed, "
            f"sensor noise and DAQ, RK4 x4 per tick); every chamber family fitted on the training beats, held-out "
-           f"improvements profiled over the calibration's parameters within the training's uncertainty. Largest "
-           f"held-out improvement bought without an effect by a family that also passed the BIC and raw "
-           f"held-out tests: "
-           f"{100 * gated.max():.2f} % ({n_gated} of {args.n} records had such a family); by any family: "
-           f"{100 * imps.max():.2f} % (median {100 * np.median(imps):.2f} %); threshold = max({FLOOR:.0%}, {MARGIN} "
-           f"x the first) = {100 * thr:.2f} %. Unexplained: the final model's held-out chi2 per phase bin, "
+           f"improvements profiled over the calibration's parameters within the training's uncertainty. "
+           f"{null_summary(rows, FLOOR, MARGIN)} Unexplained: the final model's held-out chi2 per phase bin, "
            f"profiled, reached {chi2.max():.2f} (unprofiled nominal: {max(r['chi2_nominal'] for r in rows):.2f}); "
            f"threshold {CHI2_MARGIN} x.")
     out = {"nominal": "chamber", "heldout_improvement": thr, "unexplained_chi2": CHI2_MARGIN * float(chi2.max()),

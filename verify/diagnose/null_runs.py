@@ -1,0 +1,55 @@
+"""What the naming tests let through on a recording without any effect: the statistic both threshold
+calibrations (``calibrate`` for the Windkessel, ``calibrate_chamber`` for the chamber) set their held-out
+threshold on.
+
+CHOICE: the threshold is set on the candidates the other tests would let through (a lower BIC and a raw
+held-out error not worse beyond its standard error, the side evidence included): it is the last test between
+them and a name, so it must stop what they let through on records without an effect, not what they already
+stop. The largest improvement of any family is kept beside it, for the record.
+Never: run at diagnosis time.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from verify.diagnose.base import Diagnosis
+from verify.diagnose.engine import passes_naming_tests
+
+
+def would_pass_other_tests(row: dict) -> bool:
+    """A ranking row's candidate passes the naming tests other than the threshold (``engine.passes_naming_tests``
+    with no threshold, the row's side evidence included)."""
+    return passes_naming_tests(row["heldout_improvement_pct"], row["heldout_improvement_raw_pct"], row["delta_bic"],
+                               -np.inf, (row.get("side_evidence") or {}).get("verdict"),
+                               row.get("heldout_improvement_raw_se_pct", 0.0))
+
+
+def null_row(seed: int, d: Diagnosis, n_candidates: int) -> dict:
+    """One no-effect record's first-step statistics, from an engine run with an infinite threshold:
+    the best family by held-out improvement, and the best of those that pass the other tests (fractions)."""
+    ranked = d.ranking[:n_candidates]
+    best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
+    gated = [r for r in ranked if would_pass_other_tests(r)]
+    best_gated = max(gated, key=lambda r: r["heldout_improvement_pct"]) if gated else None
+    return {"seed": seed, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100,
+            "best_gated_family": best_gated["key"] if best_gated else None,
+            "best_gated_improvement": best_gated["heldout_improvement_pct"] / 100 if best_gated else 0.0}
+
+
+def gated_threshold(rows: Sequence[dict], floor: float, margin: float) -> float:
+    """``margin`` x the largest improvement a family that passed the other tests bought, and at least ``floor``."""
+    return max(floor, margin * max((r["best_gated_improvement"] for r in rows), default=0.0))
+
+
+def null_summary(rows: Sequence[dict], floor: float, margin: float) -> str:
+    """The threshold's sentence for a calibration's ``how``."""
+    imps = np.array([r["best_improvement"] for r in rows])
+    gated = max((r["best_gated_improvement"] for r in rows), default=0.0)
+    n_gated = sum(r["best_gated_family"] is not None for r in rows)
+    return (f"Largest held-out improvement bought without an effect by a family that also passed the BIC and raw "
+            f"held-out tests: {100 * gated:.2f} % ({n_gated} of {len(rows)} records had such a family); by any "
+            f"family: {100 * imps.max():.2f} % (median {100 * np.median(imps):.2f} %); threshold = "
+            f"max({floor:.0%}, {margin:g} x the first) = {100 * gated_threshold(rows, floor, margin):.2f} %.")
