@@ -13,9 +13,7 @@ this session, all fixed by their owners within it, are listed in docs/bad_input.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import signal
 import struct
 from pathlib import Path
 from typing import Callable
@@ -26,24 +24,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from ref.errors import KitError
+from tests.fuzz_support import byte_mutation as mutation, mutate, time_limit
 
-SECONDS_PER_READ = 5  # a hang is a failure
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-
-
-@contextlib.contextmanager
-def time_limit(seconds: int = SECONDS_PER_READ):
-    def on_alarm(signum, frame):
-        raise TimeoutError(f"read took longer than {seconds} s (a hang)")
-
-    old = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
 
 
 def read_or_kit_error(reader: Callable[[Path], object], path: Path, names: tuple[str, ...] = ()) -> object | None:
@@ -57,33 +41,6 @@ def read_or_kit_error(reader: Callable[[Path], object], path: Path, names: tuple
             assert any(n in msg for n in (path.name, *names)), f"KitError does not name the file: {msg}"
             assert exc.message.strip(), "KitError without a message"
             return None
-
-
-# ---- byte mutations (shared) -------------------------------------------------------------
-mutation = st.one_of(
-    st.tuples(st.just("set"), st.floats(0, 1, exclude_max=True), st.integers(0, 255)),
-    st.tuples(st.just("truncate"), st.floats(0, 1, exclude_max=True), st.just(0)),
-    st.tuples(st.just("insert"), st.floats(0, 1, exclude_max=True), st.binary(min_size=1, max_size=16)),
-    st.tuples(st.just("delete"), st.floats(0, 1, exclude_max=True), st.integers(1, 64)),
-    st.tuples(st.just("xor"), st.floats(0, 1, exclude_max=True), st.integers(1, 255)),
-)
-
-
-def mutate(blob: bytes, muts: list) -> bytes:
-    b = bytearray(blob)
-    for kind, where, arg in muts:
-        k = min(int(where * len(b)), len(b) - 1) if b else 0  # where may be 1.0: clamp to the last byte
-        if kind == "set" and b:
-            b[k] = arg
-        elif kind == "xor" and b:
-            b[k] ^= arg
-        elif kind == "truncate":
-            del b[k:]
-        elif kind == "delete":
-            del b[k:k + arg]
-        elif kind == "insert":
-            b[k:k] = arg
-    return bytes(b)
 
 
 # ---- recordings: structured corruptions -----------------------------------------------------

@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
-import signal
 from pathlib import Path
 
 import numpy as np
@@ -15,8 +13,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from ref.errors import KitError
 from ref.recording import FORMAT_ID, REQUIRED_COLUMNS, read_recording, write_recording
-
-SECONDS_PER_READ = 5  # a hang is a failure, not a stuck suite
+from tests.fuzz_support import SECONDS_PER_READ, byte_mutation as mutation, mutate, time_limit
 
 
 def _frame(n: int = 120) -> pd.DataFrame:
@@ -39,48 +36,6 @@ def originals(tmp_path_factory) -> dict[str, bytes]:
         out[suffix] = (d / f"r{suffix}").read_bytes()
     out[".json"] = (d / "r.json").read_bytes()
     return out
-
-
-mutation = st.one_of(
-    st.tuples(st.just("flip"), st.floats(0, 1, exclude_max=True), st.integers(0, 255)),
-    st.tuples(st.just("truncate"), st.floats(0, 1, exclude_max=True), st.just(0)),
-    st.tuples(st.just("insert"), st.floats(0, 1, exclude_max=True), st.binary(min_size=1, max_size=16)),
-    st.tuples(st.just("delete"), st.floats(0, 1, exclude_max=True), st.integers(1, 64)),
-    st.tuples(st.just("text"), st.floats(0, 1, exclude_max=True),
-              st.sampled_from([b"nan", b"inf", b"-", b",", b"\n", b'"', b"1e999", b"\x00", b"\xff", b" ", b"NA",
-                               b"{", b"}", b"0x1", b"\r"])),
-)
-
-
-def mutate(blob: bytes, muts: list) -> bytes:
-    b = bytearray(blob)
-    for kind, where, arg in muts:
-        if not b:
-            break
-        k = int(where * len(b))
-        if kind == "flip":
-            b[k] = arg
-        elif kind == "truncate":
-            del b[k:]
-        elif kind == "delete":
-            del b[k:k + arg]
-        else:
-            b[k:k] = arg
-    return bytes(b)
-
-
-@contextlib.contextmanager
-def time_limit(seconds: int):
-    def on_alarm(signum, frame):
-        raise TimeoutError(f"read took longer than {seconds} s")
-
-    old = signal.signal(signal.SIGALRM, on_alarm)
-    signal.alarm(seconds)
-    try:
-        yield
-    finally:
-        signal.alarm(0)
-        signal.signal(signal.SIGALRM, old)
 
 
 def check_read(path: Path) -> None:
