@@ -18,6 +18,7 @@ from ref.plant_params import (A_INERTANCE_Pa_s2_per_m3, A_LAG_TAU_AIR_s, A_LAG_T
                               A_VALVE_BACKLASH_mV, A_VISCO_Pa_s_per_m3, N_AUG, RESERVED_SLOTS, nominal_aug,
                               pack_plant)
 from ref.recording import Recording
+from tests.bench_rows import bench_row
 from verify.diagnose.base import augmentation_classes
 from verify.diagnose.engine import Engine
 from verify.diagnose.nominal.chamber import Chamber
@@ -305,11 +306,6 @@ def test_benchmark_score_counts_a_stopped_run():
     assert score([])["chamber_family_accuracy"] is None
 
 
-def _row(eff: str, seed: int, dur: float = 20.0) -> dict:
-    return {"effect": eff, "seed": seed, "named": eff, "effects": [eff], "correct": True, "size_rel_noise": 0.5,
-            "seconds": 1.0, "duration_s": dur, "param_ok": None}
-
-
 def test_benchmark_resumes_its_log_and_reruns_only_what_it_lacks(tmp_path, monkeypatch):
     import json
 
@@ -319,7 +315,7 @@ def test_benchmark_resumes_its_log_and_reruns_only_what_it_lacks(tmp_path, monke
     cases = bench.benchmark_cases(1, 1)
     log = tmp_path / "log.jsonl"
     # every case logged but the last; the first logged at another duration, so it is not this run's
-    rows = [_row(e, s) for e, s in cases[:-1]]
+    rows = [bench_row(e, s) for e, s in cases[:-1]]
     rows[0]["duration_s"] = 60.0
     log.write_text("".join(json.dumps(r) + "\n" for r in rows))
     ran = []
@@ -348,7 +344,7 @@ def test_benchmark_log_with_a_bad_line_names_file_and_line(tmp_path, line, where
     from verify.benchmarks.diagnose_chamber import read_log
 
     log = tmp_path / "log.jsonl"
-    log.write_text(json.dumps(_row("air_leak", 1)) + "\n" + line + "\n")
+    log.write_text(json.dumps(bench_row("air_leak", 1)) + "\n" + line + "\n")
     with pytest.raises(KitError) as e:
         read_log(log)
     assert str(log) in str(e.value) and where in str(e.value)
@@ -357,7 +353,7 @@ def test_benchmark_log_with_a_bad_line_names_file_and_line(tmp_path, line, where
 def test_benchmark_score_adds_a_footprint_curve_only_when_every_effect_row_has_one():
     from verify.benchmarks.diagnose_chamber import score
 
-    rows = [_row("air_leak", 1), _row("orifice_law", 2), _row("orifice_law", 3), _row("none", 4)]
+    rows = [bench_row("air_leak", 1), bench_row("orifice_law", 2), bench_row("orifice_law", 3), bench_row("none", 4)]
     rows[1].update(correct=False, named="none", footprint_rel_noise=0.02)
     rows[2].update(correct=True, footprint_rel_noise=0.3)
     assert "chamber_detection_curve_footprint" not in score(rows)  # air_leak 1 has none: a curve of some rows
@@ -370,7 +366,7 @@ def test_benchmark_score_adds_a_footprint_curve_only_when_every_effect_row_has_o
 def test_benchmark_score_adds_the_synths_closed_loop_and_per_beat_footprint_curves():
     from verify.benchmarks.diagnose_chamber import score
 
-    rows = [_row("air_leak", 1), _row("orifice_law", 2), _row("orifice_law", 3), _row("none", 4)]
+    rows = [bench_row("air_leak", 1), bench_row("orifice_law", 2), bench_row("orifice_law", 3), bench_row("none", 4)]
     for r, closed, beat in zip(rows, (0.3, 0.21, 6.5), (0.15, 0.07, 0.34)):
         r.update(footprint_rel_noise_refit=closed, footprint_beat_rel_noise_refit=beat)
     rows[1].update(correct=False, named="none")

@@ -7,19 +7,15 @@ import json
 from types import SimpleNamespace
 
 import verify.benchmarks.chamber_synth_experiment as exp
-
-
-def _row(eff, seed, named, size, par):
-    return {"effect": eff, "seed": seed, "named": named, "correct": named == eff, "size_rel_noise": size,
-            "param_ok": None, "duration_s": 20.0, "operating_redraws": 0, "footprint_enlarged": False,
-            "truth_parameters": par, "ranking": None}
+from tests.bench_rows import bench_row
 
 
 def test_a_case_with_the_committed_recording_keeps_its_row_and_a_changed_one_is_diagnosed(tmp_path, monkeypatch):
     import verify.diagnose.bench_cases as bench_cases
     import verify.synth as synth
 
-    committed = [_row("orifice_law", 1, "none", 6.4, {"R_lin": 1e6}), _row("air_leak", 2, "air_leak", 0.5, {"C": 2.0})]
+    committed = [bench_row("orifice_law", 1, "none", size_rel_noise=6.4, truth_parameters={"R_lin": 1e6}),
+                 bench_row("air_leak", 2, truth_parameters={"C": 2.0})]
     seen = {}
 
     def fake_synth(eff, seed, dur, **options):
@@ -51,7 +47,7 @@ def test_a_case_with_the_committed_recording_keeps_its_row_and_a_changed_one_is_
 
 
 def test_same_recording_needs_every_part_of_the_truth():
-    row = _row("air_leak", 2, "air_leak", 0.5, {"C": 2.0})
+    row = bench_row("air_leak", 2, truth_parameters={"C": 2.0})
     truth = {"parameters": {"C": 2.0}, "size_rel_noise": 0.5, "operating_redraws": 0, "footprint_enlarged": False}
     assert exp.same_recording(truth, row)
     for change in ({"parameters": {"C": 2.0000001}}, {"size_rel_noise": 0.51}, {"operating_redraws": 1},
@@ -67,5 +63,5 @@ def test_a_bad_log_to_resume_is_an_error_naming_the_file_and_line(tmp_path):
     log = tmp_path / "log.jsonl"
     log.write_text('{"effect": "air_leak"\n')
     with pytest.raises(KitError) as e:
-        exp.run_experiment({}, [_row("air_leak", 2, "air_leak", 0.5, {"C": 2.0})], log, workers=1)
+        exp.run_experiment({}, [bench_row("air_leak", 2, truth_parameters={"C": 2.0})], log, workers=1)
     assert str(log) in str(e.value) and "row 1" in str(e.value)

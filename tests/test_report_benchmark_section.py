@@ -5,21 +5,14 @@ from __future__ import annotations
 import json
 
 from verify.report import ReportContext
+from tests.bench_rows import bench_row
 from verify.sections import s66_diagnosis_benchmark as section
 
 
-def _row(eff, seed, named, fp=None, enlarged=False):
-    r = {"effect": eff, "seed": seed, "named": named, "correct": named == eff, "size_rel_noise": 0.5,
-         "param_ok": True if named == eff and eff != "none" else None, "duration_s": 60.0,
-         "footprint_enlarged": enlarged}
-    if fp is not None:
-        r["footprint_rel_noise"] = fp
-    return r
-
-
 def test_section_scores_the_committed_log(tmp_path, monkeypatch):
-    rows = [_row("air_leak", 1, "air_leak", 0.3), _row("air_leak", 2, "air_leak", 0.2),
-            _row("orifice_law", 3, "none", 0.02, enlarged=True), _row("none", 4, "none"), _row("none", 5, "sensor_lag")]
+    rows = [bench_row("air_leak", 1, footprint_rel_noise=0.3), bench_row("air_leak", 2, footprint_rel_noise=0.2),
+            bench_row("orifice_law", 3, "none", footprint_rel_noise=0.02, footprint_enlarged=True),
+            bench_row("none", 4), bench_row("none", 5, "sensor_lag")]
     (tmp_path / "chamber.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (tmp_path / "chamber.json").write_text(json.dumps({"setup": "2 per family", "commit": "abc1234",
                                                        "date": "2026-12-14", "machine": "2 cores"}))

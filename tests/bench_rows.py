@@ -1,0 +1,18 @@
+"""A chamber-benchmark log row for the tests that score, resume or reuse rows (the fields
+``verify.benchmarks.diagnose_chamber.case_row`` writes). Not a test module."""
+
+from __future__ import annotations
+
+
+def bench_row(effect: str, seed: int, named: str | None = None, **fields) -> dict:
+    """A row of a planted ``effect`` answered ``named`` (the effect itself unless given); ``fields`` override
+    or add any field (``size_rel_noise``, ``duration_s``, ``truth_parameters``, footprint figures ...).
+    A correctly named effect has its parameters within 20 %."""
+    named = effect if named is None else named
+    row = {"effect": effect, "seed": seed, "named": named, "effects": [] if named == "none" else [named],
+           "correct": named == effect, "size_rel_noise": 0.5, "seconds": 1.0, "duration_s": 20.0,
+           "operating_redraws": 0, "footprint_enlarged": False,
+           "param_ok": True if named == effect and effect != "none" else None, "truth_parameters": {},
+           "ranking": None}
+    row.update(fields)
+    return row
