@@ -379,6 +379,19 @@ def test_benchmark_score_adds_the_synths_closed_loop_and_per_beat_footprint_curv
     assert "chamber_detection_curve_footprint_beat" not in score(rows)
 
 
+def test_benchmark_score_adds_the_visible_footprint_curve_once_every_effect_row_has_it():
+    from verify.benchmarks.diagnose_chamber import score
+
+    rows = [bench_row("air_leak", 1), bench_row("orifice_law", 2, "none"), bench_row("gas_polytropic", 3, "none"),
+            bench_row("none", 4)]
+    for r, v in zip(rows, (3.6, 0.13, 0.32, None)):
+        r["footprint_visible_rel_noise"] = v
+    curve = score(rows)["chamber_detection_curve_visible"]
+    assert [(c["n"], c["accuracy"]) for c in curve] == [(0, None), (1, 0.0), (1, 0.0), (1, 1.0)]
+    rows[0]["footprint_visible_rel_noise"] = None
+    assert "chamber_detection_curve_visible" not in score(rows)
+
+
 def test_benchmark_score_of_a_bad_log_exits_2_naming_the_file(tmp_path):
     import subprocess
     import sys

@@ -130,3 +130,22 @@ def test_cli_says_what_a_recalibration_leaves_and_whether_the_effect_was_enlarge
     assert truth["footprint_enlarged"] and "enlarged" in out
     assert f"{truth['footprint_rel_noise_refit']:.2f} x noise left after a recalibration" in out
     assert f"({truth['footprint_beat_rel_noise_refit']:.2f} once a quadratic per beat is taken out)" in out
+
+
+@pytest.mark.parametrize("effect,seed,options", [("air_leak", 3, {}), ("sensor_gain_offset", 4, {}),
+                                                 ("channel_skew", 6, {}), ("none", 5, {}),
+                                                 ("valve_asymmetry", 8, {"logger_input_noise": False})])
+def test_a_truth_replays_to_its_recording_and_to_its_noiseless_twins(effect, seed, options):
+    """replay_truth: the truth alone gives the synthesised recording back, bit for bit; without noise the
+    channels differ from it by about the sensor noise; without the effect the twin differs only if there is one."""
+    from verify.synth import replay_truth
+
+    syn = synthesize(effect, seed, DUR, **options)
+    assert syn.recording.equals(replay_truth(syn.truth))
+    clean, clean_none = replay_truth(syn.truth, noise=False), replay_truth(syn.truth, noise=False, effect=False)
+    for ch in ("p_fluid_mmHg", "p_air_mmHg", "w_mm"):
+        sd = np.std(syn.recording[ch].to_numpy() - clean[ch].to_numpy())
+        assert 0.6 < sd / syn.truth["noise_rms"][ch] < 1.6, ch
+    moved = max(float(np.abs(clean[ch] - clean_none[ch]).max()) for ch in ("p_fluid_mmHg", "p_air_mmHg", "w_mm"))
+    assert (moved > 0.0) is (effect != "none")
+    assert clean["t_s"].equals(clean_none["t_s"]) and clean["q_in_Lmin"].equals(clean_none["q_in_Lmin"])

@@ -206,12 +206,18 @@ def bench_with_factors(bench: Bench, op: dict, f: dict) -> Bench:
     return replace(bench, membrane=mb, air=air, valve=vv, loop=lp)
 
 
-def _true_bench(rng: np.random.Generator, op: dict, bench: Bench,
-                logger_input_noise: bool = True) -> tuple[Bench, dict]:
-    f = {k: float(1.0 + rng.uniform(-u, u)) for k, u in PERTURB.items()}
+def _true_bench_of(bench: Bench, op: dict, f: dict, logger_input_noise: bool) -> Bench:
+    """The true bench at ``op`` with factors ``f``, without the logger-only input noise if asked."""
     true = bench_with_factors(bench, op, f)
     if not logger_input_noise:
         true = replace(true, noise=replace(true.noise, flow_rms_Lmin=0.0, valve_readback_rms_mV=0.0))
+    return true
+
+
+def _true_bench(rng: np.random.Generator, op: dict, bench: Bench,
+                logger_input_noise: bool = True) -> tuple[Bench, dict]:
+    f = {k: float(1.0 + rng.uniform(-u, u)) for k, u in PERTURB.items()}
+    true = _true_bench_of(bench, op, f, logger_input_noise)
     mb, air, vv, lp = true.membrane, true.air, true.valve, true.loop
     values = {"spring_lbf_per_in": mb.spring_lbf_per_in, "v_air0_mL": air.v_air0_mL,
               "sonic_conductance_m3_per_s_Pa": vv.sonic_conductance_m3_per_s_Pa,
@@ -470,6 +476,29 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                   "beside this file."),
     }
     return Synth(recording=rec, sidecar=sidecar, truth=truth)
+
+
+def slot_value(truth: dict) -> float:
+    """The augmentation slot value a truth records (0 for no effect)."""
+    if truth["effect"] == "none":
+        return 0.0
+    p = truth["parameters"]
+    return float(p["gain"] if truth["effect"] == "sensor_gain_offset" else p[FAMILIES[truth["effect"]].param])
+
+
+def replay_truth(truth: dict, *, effect: bool = True, noise: bool = True, bench: Bench = BENCH) -> pd.DataFrame:
+    """The recording a ``synthesize`` truth describes, run again from it: with its planted effect or without
+    it (``effect``), with the sensor and DAQ noise or noiseless (``noise``); the same plant, operating point,
+    seed and logger. With both true it is the synthesised recording, bit for bit (a test holds it to that).
+    For analyses of a benchmark case (``verify.benchmarks.chamber_visible``), never for a recording a diagnosis
+    is scored on."""
+    op = truth["operating"]
+    true_bench = _true_bench_of(bench, op, truth["perturbed"]["factors"], truth.get("logger_input_noise", True))
+    aug = np.zeros(N_AUG)
+    if effect and truth["effect"] != "none":
+        aug[int(truth["slot"])] = slot_value(truth)
+    run = _run(true_bench, op, float(truth["duration_s"]), int(truth["seed"]), aug, noise=noise)
+    return run.recording(add_noise=noise)
 
 
 def write_synth(s: Synth, out_dir: str | Path, fmt: str = "csv", name: str = "recording") -> Path:

@@ -23,6 +23,7 @@ import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[2]
 COMMITTED = ROOT / "data" / "benchmarks" / "chamber.jsonl"
@@ -55,29 +56,38 @@ def run_experiment(options: dict, committed: list[dict], log: str | Path | None 
                    workers: int = 2) -> list[dict]:
     """Every committed row under ``options``, in the committed order. ``log`` gets each row as it is done
     (whole lines), and a run given an existing log resumes it."""
+    return map_committed(experiment_case, committed, (options,), log, workers,
+                         lambda r: "reused" if r["reused"] else f"re-run, named {r['named']}")
+
+
+def map_committed(case_fn: Callable[..., dict], committed: list[dict], args: tuple = (),
+                  log: str | Path | None = None, workers: int = 2,
+                  describe: Callable[[dict], str] = lambda r: "done") -> list[dict]:
+    """``case_fn(row, *args)`` for every committed row, on ``workers`` processes, in the committed order.
+    ``log`` gets each new row as it is done (whole lines), and a run given an existing log resumes it
+    (a bad line is an error naming the file and line: ``read_log``)."""
     from verify.benchmarks.diagnose_chamber import read_log
 
     done = {}
-    if log and os.path.exists(log):  # a bad line is an error naming the file and line (read_log)
+    if log and os.path.exists(log):
         done = {(r["effect"], r["seed"]): r for r in read_log(log)}
     todo = [r for r in committed if (r["effect"], r["seed"]) not in done]
 
     def keep(r: dict) -> None:
         done[(r["effect"], r["seed"])] = r
-        print(f"  {r['effect']} {r['seed']}: " + ("reused" if r["reused"] else f"re-run, named {r['named']}"),
-              file=sys.stderr, flush=True)
+        print(f"  {r['effect']} {r['seed']}: {describe(r)}", file=sys.stderr, flush=True)
         if log:
             with open(log, "a") as fh:
                 fh.write(json.dumps(r) + "\n")
 
     if workers <= 1:
         for r in todo:
-            keep(experiment_case(r, options))
+            keep(case_fn(r, *args))
     else:
         from verify.diagnose.bench_cases import worker_init
 
         with ProcessPoolExecutor(max_workers=workers, initializer=worker_init) as pool:
-            for r in pool.map(experiment_case, todo, [options] * len(todo)):
+            for r in pool.map(case_fn, todo, *[[x] * len(todo) for x in args]):
                 keep(r)
     return [done[(r["effect"], r["seed"])] for r in committed]
 

@@ -7,7 +7,10 @@ effect each (seeds below 5000; the threshold was calibrated on seeds 5000+):
 ``chamber_family_accuracy`` (right family named first), ``chamber_none_accuracy``
 (no-effect recordings answered ``none``), ``chamber_param_within_20pct`` (of the
 correctly named, the planted parameter fitted within 20 %), plus
-``chamber_detection_curve`` (accuracy per effect-size bin relative to noise).
+``chamber_detection_curve`` (accuracy per effect-size bin relative to noise) and, where every effect row
+has the figure, curves against what a recalibration leaves of the effect: the synth's refit
+(``..._footprint_refit``, per beat ``..._footprint_beat``) and the diagnosis's own calibration without
+noise (``chamber_detection_curve_visible``, ``verify.benchmarks.chamber_visible``).
 Full: 5 recordings per family and 10 without effect, 60 s each; quick: 1 per
 family and 2 without, 20 s each (all fifteen families of verify.synth since
 issue 6 made the last seven real: the full run is an estimated 2 hours on 2 cores, a round of
@@ -103,6 +106,8 @@ def case_row(r: dict) -> dict:
     """One diagnosed case, scored against its truth (the rows ``score`` reads)."""
     from types import SimpleNamespace
 
+    from verify.benchmarks.chamber_visible import row_fields
+
     eff = r["effect"]
     ok = r["named"] == eff
     return {"effect": eff, "seed": r["seed"], "named": r["named"], "effects": r.get("effects"), "correct": ok,
@@ -111,6 +116,7 @@ def case_row(r: dict) -> dict:
             "footprint_enlarged": bool(r["truth"].get("footprint_enlarged", False)),
             "footprint_rel_noise_refit": r["truth"].get("footprint_rel_noise_refit"),
             "footprint_beat_rel_noise_refit": r["truth"].get("footprint_beat_rel_noise_refit"),
+            **row_fields(r.get("visible") or {}),
             "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
                          if ok and eff != "none" else None),
             "ranking": compact_ranking(r.get("ranking")), "unexplained": r.get("unexplained"),
@@ -173,12 +179,15 @@ def score(rows: list[dict]) -> dict:
     }
     # Accuracy against what a recalibration leaves of the effect, only where every effect row has the figure (a
     # curve of some rows would mix records): verify.synth_footprint's full refit (closed loop), the synth's own
-    # chord refit (closed loop), and that refit per beat (what a prediction from each beat's start can see).
-    for key, fig in (("chamber_detection_curve_footprint", "footprint_rel_noise"),
-                     ("chamber_detection_curve_footprint_refit", "footprint_rel_noise_refit"),
-                     ("chamber_detection_curve_footprint_beat", "footprint_beat_rel_noise_refit")):
+    # chord refit (closed loop), that refit per beat (what a prediction from each beat's start can see), and
+    # the diagnosis's own calibration without noise (chamber_visible).
+    for key, fig, bins in (("chamber_detection_curve_footprint", "footprint_rel_noise", FOOTPRINT_BINS),
+                           ("chamber_detection_curve_footprint_refit", "footprint_rel_noise_refit", FOOTPRINT_BINS),
+                           ("chamber_detection_curve_footprint_beat", "footprint_beat_rel_noise_refit",
+                            FOOTPRINT_BINS),
+                           ("chamber_detection_curve_visible", "footprint_visible_rel_noise", VISIBLE_BINS)):
         if eff_rows and all(r.get(fig) is not None for r in eff_rows):
-            out[key] = _curve(eff_rows, fig, FOOTPRINT_BINS)
+            out[key] = _curve(eff_rows, fig, bins)
     return out
 
 
@@ -186,6 +195,8 @@ def score(rows: list[dict]) -> dict:
 # finite number so the curve stays plain JSON
 SIZE_BINS = (0.0, 0.4, 0.55, 0.7, 1e6)
 FOOTPRINT_BINS = (0.0, 0.05, 0.1, 0.2, 1e6)  # footprint / noise
+# visible footprint / noise: the open-loop replay unmasks what the controller hides, up to ~4x noise
+VISIBLE_BINS = (0.0, 0.1, 0.2, 0.5, 1e6)
 
 
 def _curve(rows: list[dict], key: str, bins: Sequence[float]) -> list[dict]:

@@ -25,8 +25,10 @@ def diagnose_case(effect: str, seed: int, duration_s: float) -> dict:
 
 
 def diagnose_synth(syn, effect: str, seed: int) -> dict:
-    """The chamber diagnosis of one synthesised recording (``verify.synth.Synth``): its summary and the truth."""
+    """The chamber diagnosis of one synthesised recording (``verify.synth.Synth``): its summary, the truth, and
+    what the diagnosis's calibration leaves of the effect without noise (``chamber_visible``, for scoring)."""
     from ref.recording import Recording
+    from verify.benchmarks.chamber_visible import visible_footprint
     from verify.diagnose.engine import diagnose
     from verify.diagnose.nominal.chamber import Chamber
 
@@ -37,7 +39,7 @@ def diagnose_synth(syn, effect: str, seed: int) -> dict:
     ranking = [{k: r[k] for k in keep if k in r} for r in d.ranking if r.get("applicable", True)]
     return {"effect": effect, "seed": seed, "named": d.effect, "effects": list(d.effects),
             "parameters": d.parameters, "truth": syn.truth, "timing_s": d.timing_s, "ranking": ranking,
-            "unexplained": sorted((d.unexplained or {}).keys())}
+            "unexplained": sorted((d.unexplained or {}).keys()), "visible": visible_footprint(syn)}
 
 
 def worker_init() -> None:

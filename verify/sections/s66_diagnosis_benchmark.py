@@ -25,7 +25,7 @@ def _curve_figure(curves: dict):
     fig, axes = plt.subplots(1, len(curves), figsize=(4.2 * len(curves), 3.0), squeeze=False)
     for ax, (label, curve) in zip(axes[0], curves.items()):
         key = next(k for k in curve[0] if k not in ("n", "accuracy"))
-        xs = [f"{lo:g}-{hi:g}" if hi < 10 else f">= {lo:g}" for lo, hi in (c[key] for c in curve)]
+        xs = [_bin(c[key]) for c in curve]
         acc = [c["accuracy"] if c["accuracy"] is not None else 0.0 for c in curve]
         ax.bar(xs, acc, color="#4a7bb7")
         for i, c in enumerate(curve):
@@ -63,7 +63,8 @@ def build(ctx) -> str:
         f["right"] += bool(r["correct"])
         f["enlarged"] += bool(r.get("footprint_enlarged"))  # no key: a row from before the floor, not enlarged
         if not r["correct"]:
-            f["missed as"].append(r["named"])
+            v = r.get("footprint_visible_rel_noise")
+            f["missed as"].append(r["named"] + (f" ({v:.2g})" if v is not None else ""))
     table = [{"family": f["family"], "named first": f"{f['right']}/{f['cases']}",
               "enlarged by the footprint floor": f"{f['enlarged']}/{f['cases']}",
               "the misses were answered": ", ".join(f["missed as"]) or "-"} for f in fam_rows.values()]
@@ -75,6 +76,16 @@ def build(ctx) -> str:
         curves["footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_refit"]
     if "chamber_detection_curve_footprint_beat" in s:
         curves["per-beat footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_beat"]
+    visible = ""
+    if "chamber_detection_curve_visible" in s:
+        curves["visible footprint / noise (the diagnosis's calibration)"] = s["chamber_detection_curve_visible"]
+        visible = ("<p>In brackets after a miss: its <em>visible footprint</em>, what the diagnosis's own "
+                   "calibration leaves of the planted effect on the same recording without noise (rms over the "
+                   "held-out beats, largest channel, over that channel's noise; "
+                   "<code>verify.benchmarks.chamber_visible</code>). Per bin of it (named first / cases): "
+                   + "; ".join(f"{html.escape(_bin(c['footprint_visible_rel_noise']))}: "
+                               f"{round((c['accuracy'] or 0.0) * c['n'])}/{c['n']}"
+                               for c in s["chamber_detection_curve_visible"]) + ".</p>")
     fig = ctx.figure(_curve_figure(curves), "diag_chamber_benchmark", "Chamber benchmark: detection curves")
     intro = (f"<p>{html.escape(meta['setup'])}: {len(rows)} cases, run on commit "
              f"{html.escape(meta['commit'])} ({html.escape(meta['date'])}, {html.escape(meta['machine'])}). "
@@ -83,4 +94,9 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    return intro + table_html(summary) + table_html(table) + nones + fig
+    return intro + table_html(summary) + table_html(table) + visible + nones + fig
+
+
+def _bin(edges: list[float]) -> str:
+    lo, hi = edges
+    return f"{lo:g}-{hi:g}" if hi < 10 else f">= {lo:g}"
