@@ -387,7 +387,7 @@ def test_benchmark_score_adds_the_visible_footprint_curve_once_every_effect_row_
     for r, v in zip(rows, (3.6, 0.13, 0.32, None)):
         r["footprint_visible_rel_noise"] = v
     curve = score(rows)["chamber_detection_curve_visible"]
-    assert [(c["n"], c["accuracy"]) for c in curve] == [(0, None), (1, 0.0), (1, 0.0), (1, 1.0)]
+    assert [(c["n"], c["accuracy"]) for c in curve] == [(0, None), (0, None), (1, 0.0), (1, 0.0), (1, 1.0)]
     rows[0]["footprint_visible_rel_noise"] = None
     assert "chamber_detection_curve_visible" not in score(rows)
 

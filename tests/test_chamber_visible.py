@@ -25,9 +25,11 @@ def test_an_effect_of_zero_leaves_exactly_nothing_and_no_effect_has_no_figure(le
     zero = copy.deepcopy(leak)
     zero.truth["parameters"] = {k: 0.0 for k in zero.truth["parameters"]}
     v = cv.visible_footprint(zero)
-    assert set(v) == {"p_fluid_mmHg", "p_air_mmHg", "w_mm", "max"} and v["max"] == 0.0
+    assert set(v) == {"p_fluid_mmHg", "p_air_mmHg", "w_mm", "max", "locked", "locked_max"}
+    assert v["max"] == 0.0 and v["locked_max"] == 0.0
     assert cv.visible_footprint(synthesize("none", 1201, DUR)) == {}
-    assert cv.row_fields({}) == {"footprint_visible_rel_noise": None, "footprint_visible_by_channel": None}
+    assert cv.row_fields({}) == {"footprint_visible_rel_noise": None, "footprint_visible_by_channel": None,
+                                 "footprint_visible_locked_rel_noise": None}
 
 
 def test_the_visible_footprint_is_the_largest_channel_and_grows_with_the_effect(leak):
@@ -36,6 +38,9 @@ def test_the_visible_footprint_is_the_largest_channel_and_grows_with_the_effect(
     record: the calibration's valve and volume take up a larger part of a larger leak)."""
     v = cv.visible_footprint(leak)
     assert v["max"] == max(v[ch] for ch in cv.CHANNELS) > 0.0
+    # the beat average of a remainder is no larger than the remainder, and a leak's is mostly phase-locked
+    assert v["locked_max"] == max(v["locked"].values())
+    assert all(0.3 * v[ch] < v["locked"][ch] <= 1.01 * v[ch] for ch in ("p_fluid_mmHg", "p_air_mmHg"))
     double = copy.deepcopy(leak)
     double.truth["parameters"] = {k: 2.0 * x for k, x in leak.truth["parameters"].items()}
     assert v["max"] > 0.5  # above half the noise, where the imprint is below it
@@ -54,16 +59,21 @@ def test_adding_the_figure_changes_nothing_else_and_a_bad_rows_file_exits_2(tmp_
     rows = [bench_row("air_leak", 1), bench_row("orifice_law", 2, "none"), bench_row("none", 3)]
     path = tmp_path / "rows.jsonl"
     path.write_text("".join(json.dumps(r) + "\n" for r in rows))
-    monkeypatch.setattr(cv, "visible_case", lambda r: dict(r, **cv.row_fields({"p_fluid_mmHg": 0.1 * r["seed"],
-                                                                                "p_air_mmHg": 0.0, "w_mm": 0.0,
-                                                                                "max": 0.1 * r["seed"]})))
+    def fake_case(r):
+        v = 0.1 * r["seed"]
+        return dict(r, **cv.row_fields({"p_fluid_mmHg": v, "p_air_mmHg": 0.0, "w_mm": 0.0, "max": v,
+                                        "locked": {"p_fluid_mmHg": v / 2, "p_air_mmHg": 0.0, "w_mm": 0.0},
+                                        "locked_max": v / 2}))
+
+    monkeypatch.setattr(cv, "visible_case", fake_case)
     assert cv.main(["--rows", str(path), "--workers", "1"]) == 0
     new = [json.loads(line) for line in path.read_text().splitlines()]
     assert [r["footprint_visible_rel_noise"] for r in new] == [0.1, 0.2, None]
     for old, r in zip(rows, new):
         assert {k: r[k] for k in old} == old
-    curve = json.loads(capsys.readouterr().out)
-    assert [c["n"] for c in curve] == [0, 1, 1, 0]  # 0.1 and 0.2: each at the bottom of its bin
+    curves = json.loads(capsys.readouterr().out)
+    assert [c["n"] for c in curves["chamber_detection_curve_visible"]] == [0, 0, 1, 1, 0]  # 0.1, 0.2: bottoms of bins
+    assert [c["n"] for c in curves["chamber_detection_curve_visible_locked"]] == [0, 1, 1, 0, 0]  # 0.05, 0.1
     path.write_text('{"effect": "air_leak"\n')
     assert cv.main(["--rows", str(path), "--workers", "1"]) == 2
     assert str(path) in capsys.readouterr().err and path.read_text() == '{"effect": "air_leak"\n'

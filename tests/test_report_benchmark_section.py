@@ -36,13 +36,14 @@ def test_section_says_when_there_is_no_committed_run(tmp_path, monkeypatch):
 
 def test_section_gives_each_miss_its_visible_footprint_and_the_curve_of_it(tmp_path, monkeypatch):
     rows = [bench_row("air_leak", 1, footprint_visible_rel_noise=3.6),
-            bench_row("orifice_law", 2, "none", footprint_visible_rel_noise=0.13),
+            bench_row("orifice_law", 2, "none", footprint_visible_rel_noise=0.13,
+                      footprint_visible_locked_rel_noise=0.021),
             bench_row("gas_polytropic", 3, "none", footprint_visible_rel_noise=0.05), bench_row("none", 4)]
     (tmp_path / "chamber.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     (tmp_path / "chamber.json").write_text(json.dumps({"setup": "s", "commit": "c", "date": "d", "machine": "m"}))
     monkeypatch.setattr(section, "RESULTS", tmp_path)
     ctx = ReportContext(out_dir=tmp_path)
     html = section.build(ctx)
-    assert "<td>none (0.13)</td>" in html and "<td>none (0.05)</td>" in html
-    assert "0-0.1: 0/1; 0.1-0.2: 0/1; 0.2-0.5: 0/0; &gt;= 0.5: 1/1." in html
+    assert "<td>none (0.13/0.021)</td>" in html and "<td>none (0.05)</td>" in html  # a row without the second
+    assert "0-0.05: 0/0; 0.05-0.1: 0/1; 0.1-0.2: 0/1; 0.2-0.5: 0/0; &gt;= 0.5: 1/1." in html
     assert len(ctx.figures) == 1

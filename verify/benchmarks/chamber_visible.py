@@ -7,7 +7,10 @@ replay, its beat windows, its training beats, its channel weights from the noisy
 recording's noise estimate). The visible footprint of a channel is the rms, over the
 held-out windows, of the difference of the two calibrated residuals, divided by that
 channel's sensor noise rms (the synth's, as for the imprint). The case's figure,
-``footprint_visible_rel_noise``, is the largest over p_fluid, p_air and w.
+``footprint_visible_rel_noise``, is the largest over p_fluid, p_air and w. Its phase-locked part,
+``footprint_visible_locked_rel_noise``, is the same for the difference averaged over the held-out beats
+per phase bin (``signals.phase_binned``, the engine's bins): what the beat-averaged held-out test can
+see of it. A slow remainder that drifts from beat to beat counts in the first and not in the second.
 
 It measures the diagnosis's view. That is why it lives here, and why the synth's
 sizing never uses it: the synth must not share a shortcut with the diagnosis. It does
@@ -33,14 +36,17 @@ from ref.errors import KitError
 ROOT = Path(__file__).resolve().parents[2]
 COMMITTED = ROOT / "data" / "benchmarks" / "chamber.jsonl"
 CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
-FIELDS = ("footprint_visible_rel_noise", "footprint_visible_by_channel")
+FIELDS = ("footprint_visible_rel_noise", "footprint_visible_by_channel", "footprint_visible_locked_rel_noise")
 
 
-def visible_footprint(syn) -> dict[str, float]:
-    """Per measured channel, the visible footprint of ``syn``'s planted effect (``verify.synth.Synth``), and
-    its largest as ``"max"``. An empty dict for a recording without an effect."""
+def visible_footprint(syn) -> dict:
+    """Per measured channel, the visible footprint of ``syn``'s planted effect (``verify.synth.Synth``), its
+    largest as ``"max"``, and the phase-locked part per channel (``"locked"``) and largest
+    (``"locked_max"``). An empty dict for a recording without an effect."""
     from ref.recording import Recording
+    from verify.diagnose import signals
     from verify.diagnose.engine import Engine
+    from verify.diagnose.locate import NBINS
     from verify.diagnose.nominal.chamber import Chamber
     from verify.synth import replay_truth
 
@@ -60,11 +66,15 @@ def visible_footprint(syn) -> dict[str, float]:
         fits.append((eng, eng.fit([])))
     (eng1, fit1), (eng0, fit0) = fits
     held = eng1.held_mask & eng0.held_mask  # the pump and the set points are the same: the same windows
-    out = {}
+    out: dict = {"locked": {}}
     for ch in CHANNELS:
-        d = (fit1.resid[ch] - fit0.resid[ch])[held]
-        out[ch] = float(np.sqrt(np.nanmean(d ** 2)) / truth["noise_rms"][ch])
+        d = np.where(held, fit1.resid[ch] - fit0.resid[ch], np.nan)
+        noise = truth["noise_rms"][ch]
+        out[ch] = float(np.sqrt(np.nanmean(d[held] ** 2)) / noise)
+        mean, _se, _n = signals.phase_binned(d, eng1.beat, eng1.phase, eng1.beats_held, NBINS)
+        out["locked"][ch] = float(np.sqrt(np.nanmean(mean ** 2)) / noise)
     out["max"] = max(out[ch] for ch in CHANNELS)
+    out["locked_max"] = max(out["locked"].values())
     return out
 
 
@@ -82,10 +92,11 @@ def visible_case(row: dict) -> dict:
     return dict(row, **row_fields(visible_footprint(syn)))
 
 
-def row_fields(v: dict[str, float]) -> dict:
+def row_fields(v: dict) -> dict:
     """The benchmark row's fields for a ``visible_footprint`` (None for a case without an effect)."""
     return {"footprint_visible_rel_noise": v.get("max"),
-            "footprint_visible_by_channel": {ch: v[ch] for ch in CHANNELS} if v else None}
+            "footprint_visible_by_channel": {ch: v[ch] for ch in CHANNELS} if v else None,
+            "footprint_visible_locked_rel_noise": v.get("locked_max")}
 
 
 def add_to_committed(rows: list[dict], log: str | None, workers: int) -> list[dict]:
@@ -94,7 +105,8 @@ def add_to_committed(rows: list[dict], log: str | None, workers: int) -> list[di
 
     effect_rows = [r for r in rows if r["effect"] != "none"]
     done = map_committed(visible_case, effect_rows, (), log, workers,
-                         lambda r: f"visible {r['footprint_visible_rel_noise']:.3g} x noise, named {r['named']}")
+                         lambda r: f"visible {r['footprint_visible_rel_noise']:.3g} x noise "
+                         f"({r['footprint_visible_locked_rel_noise']:.3g} phase-locked), named {r['named']}")
     by_case = {(r["effect"], r["seed"]): r for r in done}
     out = []
     for r in rows:
@@ -127,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     for key in ("chamber_family_accuracy", "chamber_none_accuracy", "chamber_param_within_20pct"):
         assert before[key] == after[key], key  # a figure added, nothing re-scored
     write_text(a.rows, "".join(json.dumps(r) + "\n" for r in new))
-    print(json.dumps(after.get("chamber_detection_curve_visible"), indent=1))
+    print(json.dumps({k: after.get(k) for k in ("chamber_detection_curve_visible",
+                                                 "chamber_detection_curve_visible_locked")}, indent=1))
     return 0
 
 

@@ -10,7 +10,8 @@ correctly named, the planted parameter fitted within 20 %), plus
 ``chamber_detection_curve`` (accuracy per effect-size bin relative to noise) and, where every effect row
 has the figure, curves against what a recalibration leaves of the effect: the synth's refit
 (``..._footprint_refit``, per beat ``..._footprint_beat``) and the diagnosis's own calibration without
-noise (``chamber_detection_curve_visible``, ``verify.benchmarks.chamber_visible``).
+noise (``chamber_detection_curve_visible``, its phase-locked part ``..._visible_locked``,
+``verify.benchmarks.chamber_visible``).
 Full: 5 recordings per family and 10 without effect, 60 s each; quick: 1 per
 family and 2 without, 20 s each (all fifteen families of verify.synth since
 issue 6 made the last seven real: the full run is an estimated 2 hours on 2 cores, a round of
@@ -185,7 +186,9 @@ def score(rows: list[dict]) -> dict:
                            ("chamber_detection_curve_footprint_refit", "footprint_rel_noise_refit", FOOTPRINT_BINS),
                            ("chamber_detection_curve_footprint_beat", "footprint_beat_rel_noise_refit",
                             FOOTPRINT_BINS),
-                           ("chamber_detection_curve_visible", "footprint_visible_rel_noise", VISIBLE_BINS)):
+                           ("chamber_detection_curve_visible", "footprint_visible_rel_noise", VISIBLE_BINS),
+                           ("chamber_detection_curve_visible_locked", "footprint_visible_locked_rel_noise",
+                            VISIBLE_BINS)):
         if eff_rows and all(r.get(fig) is not None for r in eff_rows):
             out[key] = _curve(eff_rows, fig, bins)
     return out
@@ -195,8 +198,9 @@ def score(rows: list[dict]) -> dict:
 # finite number so the curve stays plain JSON
 SIZE_BINS = (0.0, 0.4, 0.55, 0.7, 1e6)
 FOOTPRINT_BINS = (0.0, 0.05, 0.1, 0.2, 1e6)  # footprint / noise
-# visible footprint / noise: the open-loop replay unmasks what the controller hides, up to ~4x noise
-VISIBLE_BINS = (0.0, 0.1, 0.2, 0.5, 1e6)
+# visible footprint / noise: the open-loop replay unmasks what the controller hides (up to ~11 x noise); the
+# absorbed records leave under 0.06 of it phase-locked
+VISIBLE_BINS = (0.0, 0.05, 0.1, 0.2, 0.5, 1e6)
 
 
 def _curve(rows: list[dict], key: str, bins: Sequence[float]) -> list[dict]:

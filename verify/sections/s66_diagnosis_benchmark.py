@@ -63,8 +63,9 @@ def build(ctx) -> str:
         f["right"] += bool(r["correct"])
         f["enlarged"] += bool(r.get("footprint_enlarged"))  # no key: a row from before the floor, not enlarged
         if not r["correct"]:
-            v = r.get("footprint_visible_rel_noise")
-            f["missed as"].append(r["named"] + (f" ({v:.2g})" if v is not None else ""))
+            v, locked = r.get("footprint_visible_rel_noise"), r.get("footprint_visible_locked_rel_noise")
+            f["missed as"].append(r["named"] + (f" ({v:.2g}" + (f"/{locked:.2g}" if locked is not None else "") + ")"
+                                                if v is not None else ""))
     table = [{"family": f["family"], "named first": f"{f['right']}/{f['cases']}",
               "enlarged by the footprint floor": f"{f['enlarged']}/{f['cases']}",
               "the misses were answered": ", ".join(f["missed as"]) or "-"} for f in fam_rows.values()]
@@ -74,15 +75,19 @@ def build(ctx) -> str:
         curves["footprint / noise (left after recalibration)"] = s["chamber_detection_curve_footprint"]
     elif "chamber_detection_curve_footprint_refit" in s:  # the synth's chord refit where no full one was run
         curves["footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_refit"]
-    if "chamber_detection_curve_footprint_beat" in s:
+    if "chamber_detection_curve_footprint_beat" in s and "chamber_detection_curve_visible" not in s:
         curves["per-beat footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_beat"]
     visible = ""
     if "chamber_detection_curve_visible" in s:
         curves["visible footprint / noise (the diagnosis's calibration)"] = s["chamber_detection_curve_visible"]
+        if "chamber_detection_curve_visible_locked" in s:
+            curves["its phase-locked part / noise"] = s["chamber_detection_curve_visible_locked"]
         visible = ("<p>In brackets after a miss: its <em>visible footprint</em>, what the diagnosis's own "
                    "calibration leaves of the planted effect on the same recording without noise (rms over the "
                    "held-out beats, largest channel, over that channel's noise; "
-                   "<code>verify.benchmarks.chamber_visible</code>). Per bin of it (named first / cases): "
+                   "<code>verify.benchmarks.chamber_visible</code>), and after the slash its phase-locked part "
+                   "(the same averaged over the held-out beats per phase bin, what the beat-averaged test sees). "
+                   "Per bin of the first (named first / cases): "
                    + "; ".join(f"{html.escape(_bin(c['footprint_visible_rel_noise']))}: "
                                f"{round((c['accuracy'] or 0.0) * c['n'])}/{c['n']}"
                                for c in s["chamber_detection_curve_visible"]) + ".</p>")
