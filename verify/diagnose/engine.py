@@ -15,7 +15,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -403,29 +403,10 @@ class Engine:
             group = groups.get(best_a.key, [best_a.key])
             by_key = {r[0].key: r for r in sig}
             tied = [k for k in group if k in by_key]  # a tie with a hypothesis that fails the tests is no tie
-            supported = [k for k in tied if by_key[k][2].get("side_evidence", {}).get("verdict") == "supported"]
-            if len(tied) > 1 and supported:
-                # the held-out beats cannot tell them apart, independent evidence can: only what it supports
-                pick = min(supported, key=lambda k: (EFFECT_NAMES.index(k.split("[")[0]), k))
+            if len(tied) > 1:
+                pick, others, why = pick_among_tied(tied, {k: by_key[k][2] for k in tied})
                 best_a, best_fit, best_cmp = by_key[pick]
-                aliases.append({"named": pick, "indistinguishable_from": [k for k in tied if k != pick],
-                                "why": "held-out beat-averaged errors within "
-                                       f"{ALIAS_FLOORS} noise floors of each other; named the one the independent "
-                                       "evidence supports (" + best_cmp["side_evidence"].get("what", "") + ")"})
-            elif len(tied) > 1:
-                # CHOICE: hypotheses the held-out beats cannot tell apart are told apart by the information
-                # criterion on the training beats where it is decisive (BIC more than BIC_DECISIVE above the
-                # lowest drops out); of those left, the first in effects.md order is named. All are reported.
-                low = min(by_key[k][2]["delta_bic"] for k in tied)
-                order = sorted(tied, key=lambda k: (by_key[k][2]["delta_bic"] > low + BIC_DECISIVE,
-                                                    EFFECT_NAMES.index(k.split("[")[0]), k))
-                pick = order[0]
-                best_a, best_fit, best_cmp = by_key[pick]
-                aliases.append({"named": pick, "indistinguishable_from": [k for k in order if k != pick],
-                                "why": f"held-out beat-averaged errors within {ALIAS_FLOORS} noise floors of "
-                                       "each other: the held-out beats cannot tell them apart; named the first in "
-                                       f"effects.md order of those within {BIC_DECISIVE:g} of the lowest BIC on the "
-                                       "training beats"})
+                aliases.append({"named": pick, "indistinguishable_from": others, "why": why})
             steps.append({"step": len(named) + 1, "added": best_a.key, "ranking": step_rows,
                           "heldout_improvement": best_cmp["heldout_improvement"]})
             named.append(best_a)
@@ -609,6 +590,38 @@ class Profile:
             return xo - a @ np.linalg.lstsq(b, xo * sc[ok], rcond=1e-8)[0]
         c = np.linalg.lstsq(b.T @ b + self.prec, b.T @ (xo * sc[ok]), rcond=1e-12)[0]
         return xo - a @ c
+
+
+def pick_among_tied(tied: Sequence[str], cmp: Mapping[str, dict],
+                    rule: str = "engine") -> tuple[str, list[str], str]:
+    """The hypothesis named among ``tied`` (significant, held-out errors within ALIAS_FLOORS of each other; ``cmp``
+    their comparisons, ``compare`` and ``_side_evidence``'s keys), the others in the rule's order, and why. Also what
+    ``verify.benchmarks.chamber_tie_rules`` re-scores logged rankings with.
+
+    The held-out beats cannot tell them apart; independent evidence can: only what it supports is named, the
+    first in effects.md order. CHOICE (``rule="engine"``): otherwise the information criterion on the training
+    beats decides where it is decisive (BIC more than BIC_DECISIVE above the lowest drops out), and of those
+    left the first in effects.md order is named. ``rule="lowest_bic"`` (an experiment, not the engine's): the
+    lowest BIC is named. All are reported as aliases either way."""
+    def order(k: str) -> tuple[int, str]:
+        return EFFECT_NAMES.index(k.split("[")[0]), k
+
+    apart = f"held-out beat-averaged errors within {ALIAS_FLOORS} noise floors of each other"
+    supported = [k for k in tied if (cmp[k].get("side_evidence") or {}).get("verdict") == "supported"]
+    if supported:
+        pick = min(supported, key=order)
+        return pick, [k for k in tied if k != pick], (
+            f"{apart}; named the one the independent evidence supports ({cmp[pick]['side_evidence'].get('what', '')})")
+    cannot = f"{apart}: the held-out beats cannot tell them apart; named the "
+    if rule == "lowest_bic":
+        ranked = sorted(tied, key=lambda k: (cmp[k]["delta_bic"], order(k)))
+        return ranked[0], ranked[1:], cannot + "lowest BIC on the training beats"
+    if rule != "engine":
+        raise ValueError(f"unknown tie rule {rule!r}")
+    low = min(cmp[k]["delta_bic"] for k in tied)
+    ranked = sorted(tied, key=lambda k: (cmp[k]["delta_bic"] > low + BIC_DECISIVE, order(k)))
+    return ranked[0], ranked[1:], (cannot + f"first in effects.md order of those within {BIC_DECISIVE:g} of the "
+                                   "lowest BIC on the training beats")
 
 
 def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,

@@ -1,0 +1,65 @@
+"""verify.benchmarks.chamber_tie_rules and engine.pick_among_tied: the engine's tie rule, re-applied to the
+logged rankings, gives back every committed name; another rule changes only tied cases."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.bench_rows import bench_row
+from verify.benchmarks import chamber_tie_rules as tr
+from verify.diagnose.engine import BIC_DECISIVE, pick_among_tied
+
+
+def _cand(key, d_bic, aliases=(), significant=True, verdict=None, **par):
+    c = {"key": key, "delta_bic": d_bic, "aliases": list(aliases), "significant": significant, "parameters": par}
+    if verdict:
+        c["side_evidence"] = {"verdict": verdict, "what": "the command"}
+    return c
+
+
+def test_the_engine_rule_gives_back_every_committed_first_name():
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    def has_tie(r):
+        sig = [x for x in r["ranking"] if x["significant"]]
+        return bool(sig) and any(k in {x["key"] for x in sig} for k in sig[0]["aliases"])
+
+    rows = read_log(tr.COMMITTED)
+    assert sum(map(has_tie, rows)) >= 10  # the check covers ties, not only clear winners
+    for r in rows:
+        assert tr.rescored(r, "engine") is r, (r["effect"], r["seed"])
+        key = tr.first_key(r, "engine")
+        assert (key.split("[")[0] if key else r["named"]) == r["named"]
+
+
+def test_pick_among_tied_engine_rule_bic_decisive_then_effects_order_lowest_bic_and_support():
+    cmp = {"sensor_lag[p_air_mmHg]": _cand("sensor_lag[p_air_mmHg]", -21.0),
+           "channel_skew[p_air_mmHg]": _cand("channel_skew[p_air_mmHg]", -20.0),
+           "membrane_viscoelasticity": _cand("membrane_viscoelasticity", -18.0)}
+    tied = list(cmp)
+    pick, others, why = pick_among_tied(tied, cmp)
+    assert pick == "membrane_viscoelasticity" and "effects.md order" in why  # first in effects.md, BIC not decisive
+    assert others == ["sensor_lag[p_air_mmHg]", "channel_skew[p_air_mmHg]"]
+    cmp["membrane_viscoelasticity"]["delta_bic"] = -21.0 + BIC_DECISIVE + 0.1  # now decisively worse
+    assert pick_among_tied(tied, cmp)[0] == "sensor_lag[p_air_mmHg]"
+    assert pick_among_tied(tied, cmp, "lowest_bic")[:2] == (
+        "sensor_lag[p_air_mmHg]", ["channel_skew[p_air_mmHg]", "membrane_viscoelasticity"])
+    cmp["channel_skew[p_air_mmHg]"]["side_evidence"] = {"verdict": "supported", "what": "the command"}
+    for rule in ("engine", "lowest_bic"):  # independent evidence decides under either rule
+        pick, _, why = pick_among_tied(tied, cmp, rule)
+        assert pick == "channel_skew[p_air_mmHg]" and "(the command)" in why
+    with pytest.raises(ValueError):
+        pick_among_tied(tied, {k: _cand(k, -1.0) for k in tied}, "coin")
+
+
+def test_another_rule_changes_only_a_tied_first_name_and_judges_its_parameter():
+    ranking = [_cand("membrane_viscoelasticity", -18.0, ["sensor_lag[p_air_mmHg]"], R_v=1.0),
+               _cand("sensor_lag[p_air_mmHg]", -21.0, ["membrane_viscoelasticity"], tau_s=6.3e-4),
+               _cand("air_leak", -30.0, significant=False)]
+    row = bench_row("sensor_lag", 6701, "membrane_viscoelasticity", ranking=ranking,
+                    truth_parameters={"channel": "p_air_mmHg", "tau_s": 6.0e-4})
+    assert tr.rescored(row, "engine") is row
+    new = tr.rescored(row, "lowest_bic")
+    assert (new["named"], new["correct"], new["param_ok"]) == ("sensor_lag", True, True)
+    alone = bench_row("air_leak", 1, "none", ranking=[_cand("air_leak", -30.0, significant=False)])
+    assert tr.rescored(alone, "lowest_bic") is alone  # nothing significant: the row's verdict stands
