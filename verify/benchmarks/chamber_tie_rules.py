@@ -12,6 +12,10 @@ change. ``--fresh OUT`` first diagnoses new cases of the families that tie on th
 (``TIE_FAMILIES``, seeds from ``FRESH_SEED0``, which no benchmark or calibration uses), logs their rows to OUT and
 re-scores those: a check of a rule on records it was not chosen on. Never: change what the engine names. A rule
 is adopted by changing ``Engine.run`` and re-running the benchmark.
+
+Session 13: ``lowest_bic`` names two more committed cases right and none wrong, is neutral on 14 fresh cases
+(``data/benchmarks/chamber_tie_fresh.jsonl``), and drops the lumped benchmark from 0.80 to 0.633 (docs/synth.md):
+not adopted.
 """
 
 from __future__ import annotations

@@ -602,7 +602,8 @@ def pick_among_tied(tied: Sequence[str], cmp: Mapping[str, dict],
     first in effects.md order. CHOICE (``rule="engine"``): otherwise the information criterion on the training
     beats decides where it is decisive (BIC more than BIC_DECISIVE above the lowest drops out), and of those
     left the first in effects.md order is named. ``rule="lowest_bic"`` (an experiment, not the engine's): the
-    lowest BIC is named. All are reported as aliases either way."""
+    lowest BIC is named; it costs the lumped benchmark 0.80 -> 0.63 (docs/synth.md, session 13). All are
+    reported as aliases either way."""
     def order(k: str) -> tuple[int, str]:
         return EFFECT_NAMES.index(k.split("[")[0]), k
 
