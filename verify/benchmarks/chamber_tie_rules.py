@@ -78,10 +78,14 @@ def rescored(row: dict, rule: str) -> dict:
 
 
 def _first_step_param_ok(row: dict, key: str) -> bool | None:
-    par = {k: v for k, v in (row.get("truth_parameters") or {}).items() if k not in ("channel", "offset")}
+    """The benchmark's own parameter judgement (``diagnose_chamber._param_ok``) on ``key``'s first-step fit."""
+    from types import SimpleNamespace
+
+    from verify.benchmarks.diagnose_chamber import _param_ok
+
     fitted = next(x for x in row["ranking"] if x["key"] == key)["parameters"]
-    name, true = next(iter(par.items()))
-    return bool(abs(fitted[name] - true) <= 0.2 * abs(true)) if name in fitted else None
+    diag = SimpleNamespace(parameters={"final": {f"{key}.{p}": {"value": v} for p, v in fitted.items()}})
+    return _param_ok(diag, {"effect": row["effect"], "parameters": row["truth_parameters"]})
 
 
 def main(argv: list[str] | None = None) -> int:
