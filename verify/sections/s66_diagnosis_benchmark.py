@@ -63,9 +63,9 @@ def build(ctx) -> str:
         f["right"] += bool(r["correct"])
         f["enlarged"] += bool(r.get("footprint_enlarged"))  # no key: a row from before the floor, not enlarged
         if not r["correct"]:
-            v, locked = r.get("footprint_visible_rel_noise"), r.get("footprint_visible_locked_rel_noise")
-            f["missed as"].append(r["named"] + (f" ({v:.2g}" + (f"/{locked:.2g}" if locked is not None else "") + ")"
-                                                if v is not None else ""))
+            figs = [f"{r[k]:.2g}" for k in ("footprint_visible_rel_noise", "footprint_visible_locked_rel_noise")
+                    if r.get(k) is not None]  # a row from before session 13 has neither
+            f["missed as"].append(r["named"] + (f" ({'/'.join(figs)})" if figs else ""))
     table = [{"family": f["family"], "named first": f"{f['right']}/{f['cases']}",
               "enlarged by the footprint floor": f"{f['enlarged']}/{f['cases']}",
               "the misses were answered": ", ".join(f["missed as"]) or "-"} for f in fam_rows.values()]
