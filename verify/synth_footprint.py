@@ -51,7 +51,7 @@ def footprint(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = B
                 "imprint_rel_noise_by_channel": dict(zero), "size_rel_noise": 0.0, "refit_factors": {},
                 "true_factors": {}}
     aug = np.zeros(N_AUG)
-    aug[t["slot"]] = next(v for k, v in t["parameters"].items() if k not in ("channel", "offset"))
+    aug[t["slot"]] = synth.slot_value(t)
     op = t["operating"]
     keys = list(synth.PERTURB)
     f_true = {k: t["perturbed"]["factors"][k] for k in keys}
