@@ -320,7 +320,7 @@ def test_benchmark_resumes_its_log_and_reruns_only_what_it_lacks(tmp_path, monke
     log.write_text("".join(json.dumps(r) + "\n" for r in rows))
     ran = []
 
-    def fake_run_cases(todo, dur, progress=None):
+    def fake_run_cases(todo, dur, workers=None, progress=None):
         ran.extend(todo)
         for eff, seed in todo:
             progress({"effect": eff, "seed": seed, "named": "none", "effects": [], "parameters": {"final": {}},

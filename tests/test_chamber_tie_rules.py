@@ -63,3 +63,27 @@ def test_another_rule_changes_only_a_tied_first_name_and_judges_its_parameter():
     assert (new["named"], new["correct"], new["param_ok"]) == ("sensor_lag", True, True)
     alone = bench_row("air_leak", 1, "none", ranking=[_cand("air_leak", -30.0, significant=False)])
     assert tr.rescored(alone, "lowest_bic") is alone  # nothing significant: the row's verdict stands
+
+
+def test_fresh_cases_are_new_seeds_of_the_tying_families_and_a_run_resumes_its_log(tmp_path, monkeypatch):
+    import json
+
+    import verify.diagnose.bench_cases as bench_cases
+
+    ran = []
+
+    def fake_run_cases(todo, dur, workers=None, progress=None):
+        ran.extend(todo)
+        for eff, seed in todo:
+            progress({"effect": eff, "seed": seed, "named": "none", "effects": [], "parameters": {"final": {}},
+                      "timing_s": 1.0, "truth": {"size_rel_noise": 0.4, "duration_s": dur, "parameters": {}}})
+
+    monkeypatch.setattr(bench_cases, "run_cases", fake_run_cases)
+    out = tmp_path / "fresh.jsonl"
+    out.write_text(json.dumps(bench_row("sensor_lag", tr.FRESH_SEED0, duration_s=60.0)) + "\n")
+    rows = tr.fresh_rows(str(out), n_per_family=1)
+    assert ran == [(f, tr.FRESH_SEED0 + 100 * i) for i, f in enumerate(tr.TIE_FAMILIES)][1:]
+    assert sorted((r["effect"], r["seed"]) for r in rows) == sorted(
+        (f, tr.FRESH_SEED0 + 100 * i) for i, f in enumerate(tr.TIE_FAMILIES))
+    assert len(out.read_text().splitlines()) == len(tr.TIE_FAMILIES)  # the new rows appended, none rewritten
+    assert all(seed >= tr.FRESH_SEED0 > 8600 for _, seed in ran)  # above every benchmark seed

@@ -31,26 +31,13 @@ TIE_FAMILIES = ("sensor_lag", "channel_skew", "sensor_gain_offset", "trapped_air
 FRESH_SEED0 = 20000
 
 
-def fresh_rows(out: str | Path, n_per_family: int = 2, duration_s: float = 60.0, workers: int = 2) -> list[dict]:
+def fresh_rows(out: str, n_per_family: int = 2, duration_s: float = 60.0, workers: int = 2) -> list[dict]:
     """New benchmark-style rows of TIE_FAMILIES (seeds FRESH_SEED0 + 100 i + k), each appended to ``out`` as it
-    is done; a run given an existing ``out`` resumes it."""
-    import json
-    import os
-
-    from verify.benchmarks.diagnose_chamber import case_row, read_log
-    from verify.diagnose.bench_cases import run_cases
+    is done; a run given an existing ``out`` resumes it (``diagnose_chamber.run_logged``)."""
+    from verify.benchmarks.diagnose_chamber import run_logged
 
     cases = [(f, FRESH_SEED0 + 100 * i + k) for i, f in enumerate(TIE_FAMILIES) for k in range(n_per_family)]
-    done = {(r["effect"], r["seed"]): r for r in (read_log(out) if os.path.exists(out) else [])}
-
-    def keep(res: dict) -> None:
-        row = case_row(res)
-        done[(row["effect"], row["seed"])] = row
-        with open(out, "a") as fh:
-            fh.write(json.dumps(row) + "\n")
-
-    run_cases([c for c in cases if c not in done], duration_s, workers, progress=keep)
-    return [done[c] for c in cases]
+    return run_logged(cases, duration_s, out, workers)[0]
 
 
 def first_key(row: dict, rule: str) -> str | None:
@@ -109,9 +96,10 @@ def main(argv: list[str] | None = None) -> int:
     new = [rescored(r, a.rule) for r in rows]
     keys = ("chamber_family_accuracy", "chamber_none_accuracy", "chamber_param_within_20pct")
     before, after = score(rows), score(new)
+    changed = [{"effect": r["effect"], "seed": r["seed"], "was": o["named"], "now": r["named"]}
+               for o, r in zip(rows, new) if r is not o]
     print(json.dumps({"rule": a.rule, "as_logged": {k: before[k] for k in keys},
-                      "rescored": {k: after[k] for k in keys}, "changed": [{"effect": r["effect"], "seed": r["seed"], "was": o["named"], "now": r["named"]}
-                                  for o, r in zip(rows, new) if r is not o]}, indent=1))
+                      "rescored": {k: after[k] for k in keys}, "changed": changed}, indent=1))
     return 0
 
 

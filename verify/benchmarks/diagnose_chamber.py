@@ -217,18 +217,31 @@ def family_benchmark(quick: bool) -> dict:
     case as it finishes (``python -m verify.benchmarks.diagnose_chamber --score FILE`` scores it). A run
     given an existing log resumes it: a case already logged at the same duration is scored from its row,
     not run again (the log must come from the same code; delete it to start afresh)."""
+    import os
+
+    from verify.synth import FAMILIES
+
+    n_fam, n_none, dur = _setup(quick)
+    rows, resumed = run_logged(benchmark_cases(n_fam, n_none), dur, os.environ.get("COMPLIANCE_CHAMBER_LOG"))
+    out = score(rows)
+    out["chamber_cases_resumed"] = resumed
+    out["chamber_benchmark_setup"] = f"{n_fam} per family x {len(FAMILIES)} families + {n_none} none, {dur:g} s each"
+    return out
+
+
+def run_logged(cases: Sequence[tuple[str, int]], duration_s: float, log: str | None,
+               workers: int | None = None) -> tuple[list[dict], int]:
+    """The scored rows (``case_row``) of ``cases``, and how many came from ``log``: a case ``log`` already holds at
+    the same duration is taken from it, the others are diagnosed (``bench_cases.run_cases``) and appended to it
+    as each finishes. The logged rows come first."""
     import json
     import os
     import sys
 
     from verify.diagnose.bench_cases import run_cases
-    from verify.synth import FAMILIES
 
-    n_fam, n_none, dur = _setup(quick)
-    log = os.environ.get("COMPLIANCE_CHAMBER_LOG")
-    cases = benchmark_cases(n_fam, n_none)
     logged = {(r["effect"], r["seed"]): r for r in (read_log(log) if log and os.path.exists(log) else [])
-              if r.get("duration_s") == dur}
+              if r.get("duration_s") == duration_s}
     rows = [logged[c] for c in cases if c in logged]
     resumed = len(rows)
 
@@ -240,11 +253,8 @@ def family_benchmark(quick: bool) -> dict:
             with open(log, "a") as fh:  # appended whole lines: a stopped run leaves whole cases
                 fh.write(json.dumps(rows[-1]) + "\n")
 
-    run_cases([c for c in cases if c not in logged], dur, progress=progress)
-    out = score(rows)
-    out["chamber_cases_resumed"] = resumed
-    out["chamber_benchmark_setup"] = f"{n_fam} per family x {len(FAMILIES)} families + {n_none} none, {dur:g} s each"
-    return out
+    run_cases([c for c in cases if c not in logged], duration_s, workers=workers, progress=progress)
+    return rows, resumed
 
 
 def run(quick: bool, explicit: bool = False) -> dict:

@@ -24,7 +24,7 @@ from verify.diagnose.nominal.chamber import Chamber
 from verify.diagnose.null_runs import gated_threshold, null_row, null_summary
 from verify.synth import synthesize
 
-MARGIN = 1.25      # CHOICE: threshold = 1.25 x the largest null improvement (and at least 5 %)
+MARGIN = 1.25      # CHOICE: threshold = 1.25 x the largest gated null improvement (and at least 5 %)
 FLOOR = 0.05
 CHI2_MARGIN = 2.0
 SEED0 = 5000
