@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 
 def bench_row(effect: str, seed: int, named: str | None = None, **fields) -> dict:
     """A row of a planted ``effect`` answered ``named`` (the effect itself unless given); ``fields`` override
@@ -16,3 +18,15 @@ def bench_row(effect: str, seed: int, named: str | None = None, **fields) -> dic
            "ranking": None}
     row.update(fields)
     return row
+
+
+def answering_none(ran: list) -> Callable:
+    """A stand-in for ``bench_cases.run_cases`` that diagnoses nothing: each case is recorded in ``ran`` and
+    reported to ``progress`` as answered ``none``."""
+    def run_cases(todo, dur, workers=None, progress=None):
+        ran.extend(todo)
+        for eff, seed in todo:
+            progress({"effect": eff, "seed": seed, "named": "none", "effects": [], "parameters": {"final": {}},
+                      "timing_s": 1.0, "truth": {"size_rel_noise": 0.4, "duration_s": dur, "parameters": {}}})
+
+    return run_cases

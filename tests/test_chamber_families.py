@@ -18,7 +18,7 @@ from ref.plant_params import (A_INERTANCE_Pa_s2_per_m3, A_LAG_TAU_AIR_s, A_LAG_T
                               A_VALVE_BACKLASH_mV, A_VISCO_Pa_s_per_m3, N_AUG, RESERVED_SLOTS, nominal_aug,
                               pack_plant)
 from ref.recording import Recording
-from tests.bench_rows import bench_row
+from tests.bench_rows import answering_none, bench_row
 from verify.diagnose.base import augmentation_classes
 from verify.diagnose.engine import Engine
 from verify.diagnose.nominal.chamber import Chamber
@@ -320,13 +320,7 @@ def test_benchmark_resumes_its_log_and_reruns_only_what_it_lacks(tmp_path, monke
     log.write_text("".join(json.dumps(r) + "\n" for r in rows))
     ran = []
 
-    def fake_run_cases(todo, dur, workers=None, progress=None):
-        ran.extend(todo)
-        for eff, seed in todo:
-            progress({"effect": eff, "seed": seed, "named": "none", "effects": [], "parameters": {"final": {}},
-                      "timing_s": 1.0, "truth": {"size_rel_noise": 0.4, "duration_s": dur, "parameters": {}}})
-
-    monkeypatch.setattr(bench_cases, "run_cases", fake_run_cases)
+    monkeypatch.setattr(bench_cases, "run_cases", answering_none(ran))
     monkeypatch.setenv("COMPLIANCE_CHAMBER_SAMPLE", "1,1,20")
     monkeypatch.setenv("COMPLIANCE_CHAMBER_LOG", str(log))
     out = bench.family_benchmark(False)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.bench_rows import bench_row
+from tests.bench_rows import answering_none, bench_row
 from verify.benchmarks import chamber_tie_rules as tr
 from verify.diagnose.engine import BIC_DECISIVE, pick_among_tied
 
@@ -72,13 +72,7 @@ def test_fresh_cases_are_new_seeds_of_the_tying_families_and_a_run_resumes_its_l
 
     ran = []
 
-    def fake_run_cases(todo, dur, workers=None, progress=None):
-        ran.extend(todo)
-        for eff, seed in todo:
-            progress({"effect": eff, "seed": seed, "named": "none", "effects": [], "parameters": {"final": {}},
-                      "timing_s": 1.0, "truth": {"size_rel_noise": 0.4, "duration_s": dur, "parameters": {}}})
-
-    monkeypatch.setattr(bench_cases, "run_cases", fake_run_cases)
+    monkeypatch.setattr(bench_cases, "run_cases", answering_none(ran))
     out = tmp_path / "fresh.jsonl"
     out.write_text(json.dumps(bench_row("sensor_lag", tr.FRESH_SEED0, duration_s=60.0)) + "\n")
     rows = tr.fresh_rows(str(out), n_per_family=1)
