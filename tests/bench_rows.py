@@ -1,5 +1,5 @@
 """A chamber-benchmark log row for the tests that score, resume or reuse rows (the fields
-``verify.benchmarks.diagnose_chamber.case_row`` writes). Not a test module."""
+``verify.benchmarks.diagnose_chamber.case_row`` writes), and a stand-in for the case runner. Not a test module."""
 
 from __future__ import annotations
 
