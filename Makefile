@@ -15,10 +15,15 @@ DEB_PACKAGES := gcc-avr avr-libc simavr libsimavr-dev sdcc sdcc-ucsim clang \
 
 .PHONY: demo test setup debs clean bench
 
+# verify.precompile fills numba's cache once, one process per core, before the run: on a fresh clone the
+# two pytest workers would otherwise compile the same kernels at the same time (14 min cold, 6 min warm).
+# Its failure is reported and does not stop the run (`-`): the run then compiles what it left.
 demo: setup
+	-$(PY) -m verify.precompile
 	$(VENV)/bin/compliance report --out report/
 
 test: setup
+	-$(PY) -m verify.precompile
 	$(PY) -m pytest -n 2 --dist loadgroup -q
 
 bench: setup
