@@ -292,7 +292,7 @@ def test_benchmark_rounds_keep_the_seeds_of_the_family_major_listing():
 
 
 def test_benchmark_score_counts_a_stopped_run():
-    from verify.benchmarks.diagnose_chamber import score
+    from verify.benchmarks.diagnose_chamber import score, wilson_ci95
 
     rows = [{"effect": "air_leak", "named": "air_leak", "correct": True, "size_rel_noise": 0.5, "param_ok": True},
             {"effect": "air_leak", "named": "air_leak", "correct": True, "size_rel_noise": 0.6, "param_ok": False},
@@ -303,7 +303,30 @@ def test_benchmark_score_counts_a_stopped_run():
     assert s["chamber_none_accuracy"] == 1.0 and s["chamber_param_within_20pct"] == 0.5
     assert s["chamber_cases_run"] == {"effect": 3, "none": 1}
     assert [c["n"] for c in s["chamber_detection_curve"]] == [1, 1, 1, 0]
-    assert score([])["chamber_family_accuracy"] is None
+    # each accuracy's interval is of its own count: 2 of 3, 1 of 1, 1 of 2
+    assert s["chamber_family_accuracy_ci95"] == pytest.approx(wilson_ci95(2, 3))
+    assert s["chamber_none_accuracy_ci95"] == pytest.approx(wilson_ci95(1, 1))
+    assert s["chamber_param_within_20pct_ci95"] == pytest.approx(wilson_ci95(1, 2))
+    assert score([])["chamber_family_accuracy"] is None and score([])["chamber_family_accuracy_ci95"] is None
+
+
+@pytest.mark.parametrize("k,n,lo,hi", [
+    # Newcombe (1998), Statistics in Medicine 17:857, the score method's intervals of his four examples
+    (81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605), (0, 20, 0.0, 0.1611), (1, 29, 0.0061, 0.1718),
+    # the benchmark's own 60/75, worked by hand; n/n's lower end is n/(n + z^2)
+    (60, 75, 0.6959, 0.8749), (10, 10, 10 / (10 + 1.96 ** 2), 1.0),
+])
+def test_wilson_interval_has_its_textbook_values(k, n, lo, hi):
+    from verify.benchmarks.diagnose_chamber import wilson_ci95
+
+    got = wilson_ci95(k, n)
+    assert got == pytest.approx([lo, hi], abs=1e-4)
+
+
+def test_wilson_interval_of_no_trials_is_none():
+    from verify.benchmarks.diagnose_chamber import wilson_ci95
+
+    assert wilson_ci95(0, 0) is None
 
 
 def test_benchmark_resumes_its_log_and_reruns_only_what_it_lacks(tmp_path, monkeypatch):

@@ -26,6 +26,8 @@ def test_section_scores_the_committed_log(tmp_path, monkeypatch):
     assert "<td>2/2</td>" in html and "<td>0/1</td>" in html  # named first: air_leak, orifice_law
     assert "<td>0/2</td>" in html and "<td>1/1</td>" in html  # enlarged by the synth's footprint floor
     assert "1/2" in html and "sensor_lag" in html  # the no-effect case that was not answered none
+    assert "<td>0.208-0.939</td>" in html  # 2 of 3 named: its Wilson interval beside the figure
+    assert "Replicate on fresh seeds" not in html  # none committed here
     assert ctx.figures == ["fig_diag_chamber_benchmark.png"] and (out / ctx.figures[0]).stat().st_size > 1000
 
 
@@ -47,3 +49,20 @@ def test_section_gives_each_miss_its_visible_footprint_and_the_curve_of_it(tmp_p
     assert "<td>none (0.13/0.021)</td>" in html and "<td>none (0.05)</td>" in html  # a row without the second
     assert "0-0.05: 0/0; 0.05-0.1: 0/1; 0.1-0.2: 0/1; 0.2-0.5: 0/0; &gt;= 0.5: 1/1." in html
     assert len(ctx.figures) == 1
+
+
+def test_section_scores_a_committed_replicate_beside_the_benchmark(tmp_path, monkeypatch):
+    rows = [bench_row("air_leak", 1), bench_row("none", 2)]
+    for name in ("chamber", "chamber_replicate"):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"setup": f"{name} setup", "commit": f"{name}-c",
+                                                            "date": "d", "machine": "m"}))
+    (tmp_path / "chamber.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    rep = [bench_row("air_leak", 30000), bench_row("orifice_law", 30100, "none"), bench_row("none", 31500)]
+    (tmp_path / "chamber_replicate.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rep))
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "Replicate on fresh seeds" in html and "chamber_replicate-c" in html
+    # 1 of 2 effect cases (Wilson 0.09-0.91), 1 of 1 without an effect (0.21-1.00)
+    assert "named first in 1/2 (95 % interval 0.09-0.91)" in html
+    assert "answered <code>none</code> in 1/1 (95 % interval 0.21-1.00)" in html
+    assert "Missed: orifice_law 30100 as none." in html

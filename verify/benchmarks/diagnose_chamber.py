@@ -22,6 +22,8 @@ compared on the planted channel's hypothesis. Never: assert a goal.
 
 from __future__ import annotations
 
+import math
+
 import tempfile
 import time
 from pathlib import Path
@@ -87,14 +89,15 @@ def _setup(quick: bool) -> tuple[int, int, float]:
     return (1, 2, 20.0) if quick else (5, 10, 60.0)
 
 
-def benchmark_cases(n_fam: int, n_none: int) -> list[tuple[str, int]]:
+def benchmark_cases(n_fam: int, n_none: int, seed0: int = SEED0) -> list[tuple[str, int]]:
     """(effect, seed) of every case, in rounds: the k-th recording of every family, then that round's
     share of the no-effect ones, so a run stopped early still covers every family and some no-effect
-    cases. The seeds are those of the plain family-major listing (SEED0 + 100 i + k), whatever the order."""
+    cases. The seeds are those of the plain family-major listing (seed0 + 100 i + k), whatever the order;
+    another ``seed0`` gives another sample of the same design (``chamber_replicate``)."""
     from verify.synth import FAMILIES
 
     listing = [(f, k) for f in FAMILIES for k in range(n_fam)] + [("none", k) for k in range(n_none)]
-    seed = {case: SEED0 + 100 * i + case[1] for i, case in enumerate(listing)}
+    seed = {case: seed0 + 100 * i + case[1] for i, case in enumerate(listing)}
     rounds = max(n_fam, 1)
     order = []
     for r in range(rounds):
@@ -165,19 +168,36 @@ def read_log(path: str | Path) -> list[dict]:
     return rows
 
 
+def wilson_ci95(k: int, n: int) -> list[float] | None:
+    """The Wilson score interval (95 %) of a proportion ``k``/``n``; None for no trials.
+
+    CHOICE: Wilson, not the normal approximation, which leaves [0, 1] and collapses to a point at 0/n and
+    n/n (the benchmark's no-effect score is often 10/10)."""
+    if n <= 0:
+        return None
+    z2 = 1.959963984540054 ** 2
+    p = k / n
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = math.sqrt(z2 * (p * (1 - p) / n + z2 / (4 * n * n))) / (1 + z2 / n)
+    return [max(0.0, centre - half), min(1.0, centre + half)]
+
+
 def score(rows: list[dict]) -> dict:
-    """The benchmark's keys from scored rows (all of a run, or the rows a stopped run logged)."""
+    """The benchmark's keys from scored rows (all of a run, or the rows a stopped run logged). Each accuracy
+    has its 95 % interval beside it (``..._ci95``, ``wilson_ci95``): what the number of cases allows."""
     eff_rows = [r for r in rows if r["effect"] != "none"]
     none_rows = [r for r in rows if r["effect"] == "none"]
     named_ok = [r for r in eff_rows if r["correct"]]
-    mean = (lambda xs: float(np.mean(xs)) if xs else None)
-    out = {
-        "chamber_family_accuracy": mean([r["correct"] for r in eff_rows]),
-        "chamber_none_accuracy": mean([r["correct"] for r in none_rows]),
-        "chamber_param_within_20pct": mean([bool(r["param_ok"]) for r in named_ok]),
+    out = {}
+    for key, hits in (("chamber_family_accuracy", [bool(r["correct"]) for r in eff_rows]),
+                      ("chamber_none_accuracy", [bool(r["correct"]) for r in none_rows]),
+                      ("chamber_param_within_20pct", [bool(r["param_ok"]) for r in named_ok])):
+        out[key] = float(np.mean(hits)) if hits else None
+        out[key + "_ci95"] = wilson_ci95(sum(hits), len(hits))
+    out.update({
         "chamber_detection_curve": _curve(eff_rows, "size_rel_noise", SIZE_BINS), "chamber_cases": rows,
         "chamber_cases_run": {"effect": len(eff_rows), "none": len(none_rows)},
-    }
+    })
     # Accuracy against what a recalibration leaves of the effect, only where every effect row has the figure (a
     # curve of some rows would mix records): verify.synth_footprint's full refit (closed loop), the synth's own
     # chord refit (closed loop), that refit per beat (what a prediction from each beat's start can see), and

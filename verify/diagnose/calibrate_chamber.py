@@ -6,7 +6,12 @@ thresholds/chamber.json. Each no-effect recording comes from `verify.synth`
 DAQ, RK4 with 4 steps per tick unlike the diagnosis's Heun replay); every
 applicable chamber family is fitted and its held-out improvement recorded; the
 threshold is a margin above the largest improvement bought without an effect.
-Seeds 5000+ are used here; the benchmark uses seeds below 5000.
+Seeds 5000+ are used here. The benchmark's run from 100 to 8509 (``diagnose_chamber.benchmark_cases``), so
+one of its cases, fluid_inertance seed 5004, is the calibration's record 5004 with the effect added (the
+synth draws the operating point, the parameters and the noise from the seed alone): found in session 14, when
+this said the benchmark's seeds were all below 5000. It moved neither threshold (``thresholds/chamber.json``):
+no family passed the other tests on it (the naming threshold is its floor), and its chi2 (1.03) is not the
+largest (1.31, seed 5000).
 Never: run at diagnosis time.
 """
 

@@ -51,8 +51,10 @@ def build(ctx) -> str:
     summary = []
     for key, goal in GOALS.items():
         v = s[key]
-        summary.append({"key": key, "measured": "-" if v is None else f"{v:.3f}", "goal": f">= {goal:.2f}",
-                        "met": "-" if v is None else ("yes" if v >= goal else "no")})
+        ci = s[key + "_ci95"]
+        summary.append({"key": key, "measured": "-" if v is None else f"{v:.3f}",
+                        "95 % interval (Wilson)": "-" if ci is None else f"{ci[0]:.3f}-{ci[1]:.3f}",
+                        "goal": f">= {goal:.2f}", "met": "-" if v is None else ("yes" if v >= goal else "no")})
     fam_rows = {}
     for r in rows:
         if r["effect"] == "none":
@@ -99,7 +101,33 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    return intro + table_html(summary) + table_html(table) + visible + nones + fig
+    return intro + table_html(summary) + table_html(table) + visible + nones + _replicate() + fig
+
+
+def _replicate() -> str:
+    """The independent replicate on fresh seeds (``verify.benchmarks.chamber_replicate``), where one is committed."""
+    from verify.benchmarks.diagnose_chamber import read_log, score
+
+    log, meta_path = RESULTS / "chamber_replicate.jsonl", RESULTS / "chamber_replicate.json"
+    if not log.exists() or not meta_path.exists():
+        return ""
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    rows = read_log(log)
+    s = score(rows)
+    eff = [r for r in rows if r["effect"] != "none"]
+    none = [r for r in rows if r["effect"] == "none"]
+
+    def frac(key: str, hits: int, n: int) -> str:
+        ci = s[key + "_ci95"]
+        return f"{hits}/{n}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
+
+    missed = ", ".join(f"{r['effect']} {r['seed']} as {r['named']}" for r in eff if not r["correct"]) or "none"
+    return (f"<p><strong>Replicate on fresh seeds</strong> ({html.escape(meta['setup'])}; run on commit "
+            f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}): the right family named first in "
+            f"{frac('chamber_family_accuracy', sum(r['correct'] for r in eff), len(eff))}, recordings without an "
+            f"effect answered <code>none</code> in "
+            f"{frac('chamber_none_accuracy', sum(r['correct'] for r in none), len(none))}. Missed: "
+            f"{html.escape(missed)}. {html.escape(meta.get('note', ''))}</p>")
 
 
 def _bin(edges: list[float]) -> str:
