@@ -3,7 +3,7 @@
 numba compiles a kernel the first time it is called with a new type signature and caches it beside its
 source (``cache=True``). A fresh clone has no cache, and ``pytest -n 2`` then has both workers compile the
 same kernels at the same time: measured on the 2-core machine (session 14), the suite takes 14 min on a
-fresh clone and 6 min with a warm cache. Each task here runs one part of the kit on a tiny input, so
+fresh clone and 6.3 min with a warm cache; after this module (3.6 min on a fresh clone) it takes 7.5 min. Each task here runs one part of the kit on a tiny input, so
 the kernels it reaches are compiled and cached, and the tasks share the cores. With a warm cache this takes
 seconds. ``make test`` and ``make demo`` run it first (``python -m verify.precompile``).
 
@@ -32,18 +32,13 @@ def _closed_loop_and_synth() -> None:
     synthesize("air_leak", 0, 5.0)
 
 
-def _hybrid_controller() -> None:
-    """The budget's hybrid controller (every rounding source on), and the float one beside it."""
-    from ref import hybrid_controller as H
+def _budget_controllers() -> None:
+    """The budget's controllers in the loop: the float one, the integer model's plug and the hybrid one."""
     from verify import budget as B
 
     op = B.OperatingPoint("precompile", slopes=(0.8,), beats_per_step=2)
-    all_sources = 0
-    for name in dir(H):
-        if name.startswith("Q_"):
-            all_sources |= int(getattr(H, name))
-    B.run_variant(op, B.Variant("fixed", "hybrid", all_sources), 0)
-    B.run_variant(op, B.Variant("float", "float"), 0)
+    for var in B.budget_variants()[:3]:  # float, fixed (kind "int"), fixed-<first source> (kind "hybrid")
+        B.run_variant(op, var, 0)
 
 
 def _model_in_the_loop() -> None:
@@ -106,11 +101,12 @@ def _lumped_diagnosis() -> None:
 
 
 # CHOICE: two lanes, one process each, about equal on the 2-core machine (cold, session 14: the closed loop
-# 140 s and the hybrid controller 14 s more, the integer model 71 s, the chamber nominal 62 s). A lane's
-# later tasks reuse its earlier ones' kernels; the lanes share as few kernels as possible, since two
-# processes compiling the same kernel at once is the waste this module is here to avoid.
+# 156 s and the budget's controllers 15 s more, the integer model 76 s, the chamber nominal 54 s, the model
+# bounds 50 s: lanes of 198 s and 213 s). A lane's later tasks reuse its earlier ones' kernels; the lanes
+# share as few kernels as possible, since two processes compiling the same kernel at once is the waste this
+# module is here to avoid.
 LANES: tuple[tuple[Callable[[], None], ...], ...] = (
-    (_closed_loop_and_synth, _hybrid_controller, _model_in_the_loop),
+    (_closed_loop_and_synth, _budget_controllers, _model_in_the_loop),
     (_integer_model, _chamber_diagnosis, _lumped_diagnosis, _model_bounds, _nonlinear_experiment),
 )
 
