@@ -66,3 +66,5 @@ def test_section_scores_a_committed_replicate_beside_the_benchmark(tmp_path, mon
     assert "named first in 1/2 (95 % interval 0.09-0.91)" in html
     assert "answered <code>none</code> in 1/1 (95 % interval 0.21-1.00)" in html
     assert "Missed: orifice_law 30100 as none." in html
+    # pooled: 2 of 3 effect cases (air_leak twice, orifice_law missed), 2 of 2 without an effect
+    assert "Pooled with the benchmark: 2/3 (95 % interval 0.21-0.94) and 2/2 (95 % interval 0.34-1.00)." in html

@@ -101,11 +101,12 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    return intro + table_html(summary) + table_html(table) + visible + nones + _replicate() + fig
+    return intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows) + fig
 
 
-def _replicate() -> str:
-    """The independent replicate on fresh seeds (``verify.benchmarks.chamber_replicate``), where one is committed."""
+def _replicate(bench_rows: list[dict]) -> str:
+    """The independent replicate on fresh seeds (``verify.benchmarks.chamber_replicate``), where one is committed,
+    and the two pooled (``bench_rows``: the benchmark's)."""
     from verify.benchmarks.diagnose_chamber import read_log, score
 
     log, meta_path = RESULTS / "chamber_replicate.jsonl", RESULTS / "chamber_replicate.json"
@@ -113,21 +114,23 @@ def _replicate() -> str:
         return ""
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
     rows = read_log(log)
-    s = score(rows)
-    eff = [r for r in rows if r["effect"] != "none"]
-    none = [r for r in rows if r["effect"] == "none"]
 
-    def frac(key: str, hits: int, n: int) -> str:
+    def frac(rs: list[dict], key: str) -> str:
+        s = score(rs)
+        sel = [r for r in rs if (r["effect"] == "none") == (key == "chamber_none_accuracy")]
         ci = s[key + "_ci95"]
-        return f"{hits}/{n}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
+        return f"{sum(bool(r['correct']) for r in sel)}/{len(sel)}" + (
+            "" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
 
-    missed = ", ".join(f"{r['effect']} {r['seed']} as {r['named']}" for r in eff if not r["correct"]) or "none"
+    missed = ", ".join(f"{r['effect']} {r['seed']} as {r['named']}" for r in rows
+                       if r["effect"] != "none" and not r["correct"]) or "none"
+    pooled = bench_rows + rows
     return (f"<p><strong>Replicate on fresh seeds</strong> ({html.escape(meta['setup'])}; run on commit "
             f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}): the right family named first in "
-            f"{frac('chamber_family_accuracy', sum(r['correct'] for r in eff), len(eff))}, recordings without an "
-            f"effect answered <code>none</code> in "
-            f"{frac('chamber_none_accuracy', sum(r['correct'] for r in none), len(none))}. Missed: "
-            f"{html.escape(missed)}. {html.escape(meta.get('note', ''))}</p>")
+            f"{frac(rows, 'chamber_family_accuracy')}, recordings without an effect answered <code>none</code> in "
+            f"{frac(rows, 'chamber_none_accuracy')}. Missed: {html.escape(missed)}. Pooled with the benchmark: "
+            f"{frac(pooled, 'chamber_family_accuracy')} and {frac(pooled, 'chamber_none_accuracy')}. "
+            f"{html.escape(meta.get('note', ''))}</p>")
 
 
 def _bin(edges: list[float]) -> str:
