@@ -23,7 +23,6 @@ compared on the planted channel's hypothesis. Never: assert a goal.
 from __future__ import annotations
 
 import math
-
 import tempfile
 import time
 from pathlib import Path

@@ -107,7 +107,7 @@ def build(ctx) -> str:
 def _replicate(bench_rows: list[dict]) -> str:
     """The independent replicate on fresh seeds (``verify.benchmarks.chamber_replicate``), where one is committed,
     and the two pooled (``bench_rows``: the benchmark's)."""
-    from verify.benchmarks.diagnose_chamber import read_log, score
+    from verify.benchmarks.diagnose_chamber import read_log, wilson_ci95
 
     log, meta_path = RESULTS / "chamber_replicate.jsonl", RESULTS / "chamber_replicate.json"
     if not log.exists() or not meta_path.exists():
@@ -115,21 +115,21 @@ def _replicate(bench_rows: list[dict]) -> str:
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
     rows = read_log(log)
 
-    def frac(rs: list[dict], key: str) -> str:
-        s = score(rs)
-        sel = [r for r in rs if (r["effect"] == "none") == (key == "chamber_none_accuracy")]
-        ci = s[key + "_ci95"]
-        return f"{sum(bool(r['correct']) for r in sel)}/{len(sel)}" + (
-            "" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
+    def frac(rs: list[dict], none: bool) -> str:
+        """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
+        sel = [r for r in rs if (r["effect"] == "none") == none]
+        k = sum(bool(r["correct"]) for r in sel)
+        ci = wilson_ci95(k, len(sel))
+        return f"{k}/{len(sel)}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
 
     missed = ", ".join(f"{r['effect']} {r['seed']} as {r['named']}" for r in rows
                        if r["effect"] != "none" and not r["correct"]) or "none"
     pooled = bench_rows + rows
     return (f"<p><strong>Replicate on fresh seeds</strong> ({html.escape(meta['setup'])}; run on commit "
             f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}): the right family named first in "
-            f"{frac(rows, 'chamber_family_accuracy')}, recordings without an effect answered <code>none</code> in "
-            f"{frac(rows, 'chamber_none_accuracy')}. Missed: {html.escape(missed)}. Pooled with the benchmark: "
-            f"{frac(pooled, 'chamber_family_accuracy')} and {frac(pooled, 'chamber_none_accuracy')}. "
+            f"{frac(rows, False)}, recordings without an effect answered <code>none</code> in "
+            f"{frac(rows, True)}. Missed: {html.escape(missed)}. Pooled with the benchmark: "
+            f"{frac(pooled, False)} and {frac(pooled, True)}. "
             f"{html.escape(meta.get('note', ''))}</p>")
 
 
