@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import require_tool
 from verify import precompile
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,6 +43,7 @@ def test_a_bad_job_count_is_refused(jobs, capsys):
 def test_every_lane_runs_without_a_failure():
     # after `make test`'s own precompile the cache is warm, so this is seconds: it catches a task whose entry
     # point has moved, which would otherwise only show as a slower fresh clone
+    require_tool("gcc")  # the nonlinear experiment's task builds the C firmware
     for lane in range(len(precompile.LANES)):
         for name, _, err in precompile._run_lane(lane):
             assert err == "", (name, err)
