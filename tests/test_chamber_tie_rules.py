@@ -25,7 +25,9 @@ def test_the_engine_rule_gives_back_every_committed_first_name():
         return bool(sig) and any(k in {x["key"] for x in sig} for k in sig[0]["aliases"])
 
     # the benchmark's rows and the replicate's (chamber_replicate, on fresh seeds)
-    rows = read_log(tr.COMMITTED) + read_log(tr.COMMITTED.parent / "chamber_replicate.jsonl")
+    from verify.benchmarks.chamber_replicate import COMMITTED as REPLICATE
+
+    rows = read_log(tr.COMMITTED) + read_log(REPLICATE)
     assert sum(map(has_tie, rows)) >= 10  # the check covers ties, not only clear winners
     for r in rows:
         assert tr.rescored(r, "engine") is r, (r["effect"], r["seed"])

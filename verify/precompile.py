@@ -5,7 +5,8 @@ source (``cache=True``). A fresh clone has no cache, and ``pytest -n 2`` then ha
 same kernels at the same time: measured on the 2-core machine (session 14), the suite takes 14 min on a
 fresh clone and 6.3 min with a warm cache; after this module (3.6 min on a fresh clone) it takes 7.5 min.
 Each task here runs one part of the kit on a tiny input, so the kernels it reaches are compiled and cached,
-and the tasks share the cores. With a warm cache this takes about 20 s. ``make test`` and ``make demo`` run it first (``python -m verify.precompile``).
+and the tasks share the cores. With a warm cache this takes about 20 s. ``make test`` and ``make demo`` run
+it first (``python -m verify.precompile``).
 
 Never: use a task's result (each exists only for the cache), or hold a check: a kernel it misses is
 compiled where it is first called, as before. A task that fails is named and the exit status is 1; the

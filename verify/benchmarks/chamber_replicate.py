@@ -47,9 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
-    for name, v in (("--per-family", a.per_family), ("--none", a.none), ("--workers", a.workers)):
-        if v < (1 if name != "--none" else 0):
-            print(f"error: {name} must be at least {1 if name != '--none' else 0}, got {v}", file=sys.stderr)
+    for name, v, least in (("--per-family", a.per_family, 1), ("--none", a.none, 0), ("--workers", a.workers, 1)):
+        if v < least:
+            print(f"error: {name} must be at least {least}, got {v}", file=sys.stderr)
             return 2
     try:
         rows, resumed = run_logged(replicate_cases(a.per_family, a.none), a.duration, a.out, a.workers)
