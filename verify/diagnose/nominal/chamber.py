@@ -32,7 +32,7 @@ from numba import njit
 
 from ref.bench_params import BENCH, ML_PER_M3, M_PER_IN, N_PER_LBF, PA_PER_MMHG
 from ref.errors import KitError
-from verify.diagnose import signals
+from verify.diagnose import pump_waveform, signals
 from verify.diagnose.augmentations.sensor_lag import _lag_windows
 from verify.diagnose.base import Augmentation, HookContext, NominalModel, Param, Prepared
 from verify.diagnose.nominal import _chamber_command as chamber_command
@@ -56,6 +56,11 @@ RAW_COLUMNS = ("t_s", "w_mm", "p_fluid_mmHg", "p_air_mmHg", "slope_mL_per_mmHg",
 GAIN_SLOT = {PF: (A_GAIN_REL_FLUID, A_OFFSET_FLUID_mmHg), PA: (A_GAIN_REL_AIR, A_OFFSET_AIR_mmHg),
              W: (A_GAIN_REL_DEFL, A_OFFSET_DEFL_mm)}
 
+
+# EXPERIMENT (session 15, docs/synth.md): replay each beat's pump flow from bench.md's half-sine fitted to the
+# logged flow (verify.diagnose.pump_waveform) instead of the logged flow with the flowmeter's noise. Off: the
+# committed benchmark and threshold are the logged flow's; verify.benchmarks.chamber_pump_input turns it on.
+PUMP_WAVEFORM = False
 
 NS = 4  # spool sub-points per model step (midpoint rule on the exact spool trajectory)
 
@@ -271,7 +276,12 @@ class Chamber(NominalModel):
         if t.size < max(64, int(4.0 * fs)):  # under 4 s cannot hold the beats needed
             raise KitError(f"{t.size} samples ({t[-1] - t[0]:.2f} s): too short for the diagnosis, which needs at "
                            f"least {MIN_BEATS} complete beats", file=src, field="t_s")
-        q = _centred(df["q_in_Lmin"].to_numpy(float) * (1000.0 / 60.0))
+        q_logged_mLs = df["q_in_Lmin"].to_numpy(float) * (1000.0 / 60.0)
+        pump = None
+        if PUMP_WAVEFORM:
+            pump = pump_waveform.fit_pump(t, q_logged_mLs, signals.beat_onsets(q_logged_mLs, fs))
+            q_logged_mLs = pump.q
+        q = _centred(q_logged_mLs)
         u_raw = df["u_valve_mV"].to_numpy(float)
         m = (u_raw.size - 1) // 2
         u = 0.5 * (u_raw[0:2 * m:2] + u_raw[1:2 * m:2])  # model-grid command (figures, regime bins)
@@ -313,6 +323,7 @@ class Chamber(NominalModel):
             noise_sd=noise, bandwidth_hz={PF: 500.0, PA: 500.0, W: 500.0, DP: 500.0}, source=src,
             meta={"orifice_area_in2": area, "fs_recording_hz": 2.0 * fs,
                   "skipped_beats": [int(k) for k in np.flatnonzero(skip)], "t0_s": float(t_raw[0]),
+                  **({"pump_input": pump.summary()} if pump is not None else {}),
                   "tick_phase_s": tick_phase_s(t_raw[:20000], u_raw[:20000], BENCH.controller.ts_s)},
             aux={"q_m3s": np.ascontiguousarray(q / ML_PER_M3), "u_raw": np.ascontiguousarray(u_raw), "skip_beat": skip,
                  **{f"raw:{c}": df[c].to_numpy(float) for c in RAW_COLUMNS}})
