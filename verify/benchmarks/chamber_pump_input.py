@@ -30,7 +30,7 @@ def pump_case(row: dict) -> dict:
     """One committed case diagnosed with the fitted pump flow: its row, with the fit's summary."""
     from ref.errors import KitError
     from verify.benchmarks.diagnose_chamber import case_row
-    from verify.diagnose import pump_waveform, signals
+    from ref.recording import Recording
     from verify.diagnose.bench_cases import diagnose_synth
     from verify.diagnose.nominal import chamber
     from verify.synth import synthesize
@@ -41,11 +41,8 @@ def pump_case(row: dict) -> dict:
     if not same_recording(syn.truth, row):
         raise KitError(f"{eff} seed {seed} does not synthesise the committed recording: the synth has changed "
                        "since the log was written", field="seed")
-    rec = syn.recording
-    t_s, q = rec["t_s"].to_numpy(float), rec["q_in_Lmin"].to_numpy(float)
-    fs = float(syn.sidecar["sample_rate_hz"])
-    pump = pump_waveform.fit_pump(t_s, q, signals.beat_onsets(q, fs)).summary()
-    return dict(case_row(diagnose_synth(syn, eff, seed)), pump_input=pump)
+    prepared = chamber.Chamber().prepare(Recording(syn.recording, syn.sidecar, f"synth-{eff}-{seed}"))
+    return dict(case_row(diagnose_synth(syn, eff, seed)), pump_input=prepared.meta["pump_input"])
 
 
 def paired(committed: list[dict], rows: list[dict]) -> dict:

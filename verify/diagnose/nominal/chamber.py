@@ -277,11 +277,13 @@ class Chamber(NominalModel):
             raise KitError(f"{t.size} samples ({t[-1] - t[0]:.2f} s): too short for the diagnosis, which needs at "
                            f"least {MIN_BEATS} complete beats", file=src, field="t_s")
         q_logged_mLs = df["q_in_Lmin"].to_numpy(float) * (1000.0 / 60.0)
+        q = _centred(q_logged_mLs)
         pump = None
         if PUMP_WAVEFORM:
-            pump = pump_waveform.fit_pump(t, q_logged_mLs, signals.beat_onsets(q_logged_mLs, fs))
-            q_logged_mLs = pump.q
-        q = _centred(q_logged_mLs)
+            # the beats from the model-grid flow: at the logger's rate the noise crosses the 30 % level again on
+            # a long systole's falling flank, and beat_onsets takes that for an upstroke (0-6 extra in 60 s)
+            pump = pump_waveform.fit_pump(t, q_logged_mLs, 2 * signals.beat_onsets(q, fs / 2.0))
+            q = _centred(pump.q)
         u_raw = df["u_valve_mV"].to_numpy(float)
         m = (u_raw.size - 1) // 2
         u = 0.5 * (u_raw[0:2 * m:2] + u_raw[1:2 * m:2])  # model-grid command (figures, regime bins)
