@@ -38,3 +38,26 @@ def test_a_case_whose_recording_is_not_the_committed_one_is_an_error(monkeypatch
 def test_a_bad_worker_count_is_refused(capsys):
     assert exp.main(["out.jsonl", "--workers", "0"]) == 2
     assert "--workers must be at least 1, got 0" in capsys.readouterr().err
+
+
+def test_a_case_turns_the_fitted_flow_on_for_itself_only(monkeypatch):
+    import verify.benchmarks.diagnose_chamber as dc
+    import verify.diagnose.bench_cases as bench_cases
+    import verify.synth as synth
+    from verify.diagnose.nominal import chamber
+
+    real = synth.synthesize("none", 100, 15.0)
+    monkeypatch.setattr(synth, "synthesize", lambda eff, seed, dur: real)
+    seen = []
+
+    def fake_diagnose(syn, eff, seed):
+        seen.append(chamber.PUMP_WAVEFORM)
+        return {"named": "none"}
+
+    monkeypatch.setattr(bench_cases, "diagnose_synth", fake_diagnose)
+    monkeypatch.setattr(dc, "case_row", lambda r: dict(r))
+    row = bench_row("none", 100, size_rel_noise=real.truth["size_rel_noise"],
+                    truth_parameters=real.truth.get("parameters"))
+    out = exp.pump_case(row)
+    assert seen == [True] and chamber.PUMP_WAVEFORM is False
+    assert out["pump_input"]["used"] and out["named"] == "none"

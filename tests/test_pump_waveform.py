@@ -99,6 +99,5 @@ def test_the_chamber_replays_the_fitted_flow_only_when_asked(monkeypatch):
     assert on.meta["pump_input"]["used"]
     # the synth's flowmeter noise (0.2 L/min = 3.3 mL/s, x0.61 after the model grid's average) is what changes
     d = on.inputs[chamber.Q] - logged
-    assert 1.0 < float(np.std(d)) < 3.3
-    assert np.array_equal(on.aux["q_m3s"] * 1e6, on.inputs[chamber.Q]) or \
-        np.allclose(on.aux["q_m3s"] * 1e6, on.inputs[chamber.Q], rtol=1e-12)
+    assert 1.6 < float(np.std(d)) < 2.5
+    assert np.allclose(on.aux["q_m3s"] * 1e6, on.inputs[chamber.Q], rtol=1e-12)  # the replay's input too

@@ -68,3 +68,23 @@ def test_section_scores_a_committed_replicate_beside_the_benchmark(tmp_path, mon
     assert "Missed: orifice_law 30100 as none." in html
     # pooled: 2 of 3 effect cases (air_leak twice, orifice_law missed), 2 of 2 without an effect
     assert "Pooled with the benchmark: 2/3 (95 % interval 0.21-0.94) and 2/2 (95 % interval 0.34-1.00)." in html
+
+
+def test_section_pairs_the_pump_experiment_with_the_committed_rows(tmp_path, monkeypatch):
+    rows = [bench_row("air_leak", 1), bench_row("gas_polytropic", 2, "none"), bench_row("none", 3)]
+    (tmp_path / "chamber.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (tmp_path / "chamber.json").write_text(json.dumps({"setup": "s", "commit": "c", "date": "d", "machine": "m"}))
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    assert "fitted half-sine" not in section.build(ReportContext(out_dir=tmp_path))  # no experiment committed
+    exp = [bench_row("air_leak", 1, "valve_asymmetry", pump_input={"used": True}),
+           bench_row("gas_polytropic", 2, pump_input={"used": True}), bench_row("none", 3, pump_input={"used": False})]
+    (tmp_path / "chamber_pump_input.jsonl").write_text("".join(json.dumps(r) + "\n" for r in exp))
+    (tmp_path / "chamber_pump_input.json").write_text(json.dumps({"setup": "pump setup", "commit": "p-c",
+                                                                   "date": "d", "note": "a note"}))
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "pump setup" in html and "p-c" in html and "a note" in html
+    # the same 2 effect cases right once either way, but not the same one
+    assert ("benchmark (3 cases, the fit used on 2): right family named first 0.500 -&gt; 0.500, no effect "
+            "answered none 1.000 -&gt; 1.000; first names changed: air_leak 1 air_leak -&gt; valve_asymmetry, "
+            "gas_polytropic 2 none -&gt; gas_polytropic") in html
+    assert "replicate (" not in html  # no replicate rows committed here

@@ -29,20 +29,23 @@ SAMPLES = {"replicate": (REPLICATE,), "benchmark": (BENCHMARK,), "both": (REPLIC
 def pump_case(row: dict) -> dict:
     """One committed case diagnosed with the fitted pump flow: its row, with the fit's summary."""
     from ref.errors import KitError
-    from verify.benchmarks.diagnose_chamber import case_row
     from ref.recording import Recording
+    from verify.benchmarks.diagnose_chamber import case_row
     from verify.diagnose.bench_cases import diagnose_synth
     from verify.diagnose.nominal import chamber
     from verify.synth import synthesize
 
-    chamber.PUMP_WAVEFORM = True  # this worker process only
     eff, seed = row["effect"], int(row["seed"])
     syn = synthesize(eff, seed, float(row["duration_s"]))
     if not same_recording(syn.truth, row):
         raise KitError(f"{eff} seed {seed} does not synthesise the committed recording: the synth has changed "
                        "since the log was written", field="seed")
-    prepared = chamber.Chamber().prepare(Recording(syn.recording, syn.sidecar, f"synth-{eff}-{seed}"))
-    return dict(case_row(diagnose_synth(syn, eff, seed)), pump_input=prepared.meta["pump_input"])
+    was, chamber.PUMP_WAVEFORM = chamber.PUMP_WAVEFORM, True
+    try:  # for this case only: a worker (or a test's process) goes on with the engine's own setting
+        prepared = chamber.Chamber().prepare(Recording(syn.recording, syn.sidecar, f"synth-{eff}-{seed}"))
+        return dict(case_row(diagnose_synth(syn, eff, seed)), pump_input=prepared.meta["pump_input"])
+    finally:
+        chamber.PUMP_WAVEFORM = was
 
 
 def paired(committed: list[dict], rows: list[dict]) -> dict:

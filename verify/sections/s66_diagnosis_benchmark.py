@@ -101,7 +101,7 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    return intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows) + fig
+    return intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows) + _pump_experiment(rows) + fig
 
 
 def _replicate(bench_rows: list[dict]) -> str:
@@ -131,6 +131,43 @@ def _replicate(bench_rows: list[dict]) -> str:
             f"{frac(rows, True)}. Missed: {html.escape(missed)}. Pooled with the benchmark: "
             f"{frac(pooled, False)} and {frac(pooled, True)}. "
             f"{html.escape(meta.get('note', ''))}</p>")
+
+
+def _pump_experiment(bench_rows: list[dict]) -> str:
+    """The fitted-pump-flow experiment (``verify.benchmarks.chamber_pump_input``), where its rows are committed:
+    per sample, the committed rows against the experiment's on the same cases, and the first names it changed."""
+    from verify.benchmarks.chamber_pump_input import paired
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    log, meta_path = RESULTS / "chamber_pump_input.jsonl", RESULTS / "chamber_pump_input.json"
+    if not log.exists() or not meta_path.exists():
+        return ""
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    rows = read_log(log)
+    rep = RESULTS / "chamber_replicate.jsonl"
+    samples = {"replicate": read_log(rep) if rep.exists() else [], "benchmark": bench_rows}
+    parts = []
+    for name, committed in samples.items():
+        p = paired(committed, rows)
+        if not p["cases"]:
+            continue
+        acc = {k: p[k]["chamber_family_accuracy"] for k in ("logged_flow", "fitted_pump")}
+        nones = {k: p[k]["chamber_none_accuracy"] for k in ("logged_flow", "fitted_pump")}
+        changed = ", ".join(f"{c['effect']} {c['seed']} {c['logged_flow']} -> {c['fitted_pump']}"
+                            for c in p["changed"]) or "none"
+        parts.append(f"{name} ({p['cases']} cases, the fit used on {p['pump_fit_used']}): right family named "
+                     f"first {_fmt(acc['logged_flow'])} -> {_fmt(acc['fitted_pump'])}, no effect answered none "
+                     f"{_fmt(nones['logged_flow'])} -> {_fmt(nones['fitted_pump'])}; first names changed: {changed}")
+    if not parts:
+        return ""
+    return (f"<p><strong>Experiment, not the engine: the pump flow replayed from its fitted half-sine</strong> "
+            f"({html.escape(meta['setup'])}; run on commit {html.escape(meta['commit'])}, "
+            f"{html.escape(meta['date'])}). Committed rows -> the experiment's, on the same recordings: "
+            f"{html.escape('; '.join(parts))}. {html.escape(meta.get('note', ''))}</p>")
+
+
+def _fmt(x: float | None) -> str:
+    return "-" if x is None else f"{x:.3f}"
 
 
 def _bin(edges: list[float]) -> str:
