@@ -13,7 +13,9 @@ the residual must look like white noise. CHOICE: two tests, both on the fit's ow
 residual (no noise level is assumed):
 - shape: the beat-averaged residual per phase bin, over its standard error from
   the beat-to-beat scatter, has a chi-square per bin of at most ``SHAPE_CHI2_MAX``
-  (1 for a half-sine plus white noise; a flat-topped or skewed stroke gives tens);
+  (0.7-1.0 for a half-sine plus white noise; a stroke clipped at 80 % of its peak gives thousands). It is a
+  significance test, so its power grows with the number of beats: it rejected one true half-sine of 73 beats
+  at 2.03 (docs/synth.md, session 15). A floor on the size of shape error that matters is still to be set;
 - beats: a beat whose residual rms is more than ``BEAT_RMS_MAX`` times the median
   beat's keeps its logged flow (an odd beat, a partial one at the record's end).
 If the shape test fails, or fewer than half the beats pass, the logged flow is

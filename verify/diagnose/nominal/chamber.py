@@ -281,7 +281,8 @@ class Chamber(NominalModel):
         pump = None
         if PUMP_WAVEFORM:
             # the beats from the model-grid flow: at the logger's rate the noise crosses the 30 % level again on
-            # a long systole's falling flank, and beat_onsets takes that for an upstroke (0-6 extra in 60 s)
+            # a long systole's falling flank, and beat_onsets takes that for an upstroke (2 and 6 extra in two of six
+            # 60 s records checked)
             pump = pump_waveform.fit_pump(t, q_logged_mLs, 2 * signals.beat_onsets(q, fs / 2.0))
             q = _centred(pump.q)
         u_raw = df["u_valve_mV"].to_numpy(float)
