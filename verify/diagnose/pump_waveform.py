@@ -31,6 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from verify.diagnose import signals
+
 SHAPE_CHI2_MAX = 2.0
 BEAT_RMS_MAX = 1.5
 SHAPE_BINS = 40
@@ -87,13 +89,13 @@ def fit_pump(t_s: np.ndarray, q: np.ndarray, onsets: np.ndarray) -> PumpFit:
         x = _fit_beat(t_s[a:b], q[a:b]) if b - a > 8 else None
         if x is None:
             beats.append({"ok": False, "rms": float("nan")})
-            segs.append((a, b, None))
+            segs.append((a, b, None, None))
             continue
         fit = half_sine(t_s[a:b], *x)
         r = q[a:b] - fit
         beats.append({"t0_s": float(x[0]), "ts_s": float(x[1]), "amp": float(x[2]),
                       "rms": float(np.sqrt(np.mean(r * r))), "ok": True})
-        segs.append((a, b, fit))
+        segs.append((a, b, fit, r))
     rms = np.array([bt["rms"] for bt in beats])
     med = float(np.nanmedian(rms)) if np.isfinite(rms).any() else float("nan")
     for bt in beats:
@@ -104,14 +106,14 @@ def fit_pump(t_s: np.ndarray, q: np.ndarray, onsets: np.ndarray) -> PumpFit:
                        reason=f"{len(ok)} of {len(beats)} beats fit a half-sine to within {BEAT_RMS_MAX:g} x the "
                               "median beat's residual")
     chi2 = _shape_chi2([(t_s[segs[k][0]:segs[k][1]] - beats[k]["t0_s"]) / beats[k]["ts_s"] for k in ok],
-                       [q[segs[k][0]:segs[k][1]] - segs[k][2] for k in ok])
+                       [segs[k][3] for k in ok])
     if not chi2 <= SHAPE_CHI2_MAX:
         return PumpFit(q=q.copy(), used=False, beats=beats, shape_chi2=chi2,
                        reason=f"the beat-averaged residual of the half-sine fit has a chi-square per bin of "
                               f"{chi2:.2f} (more than {SHAPE_CHI2_MAX:g}): the pump's stroke is not bench.md's "
                               "half-sine, so the logged flow is replayed")
     for k in ok:
-        a, b, fit = segs[k]
+        a, b, fit, _ = segs[k]
         model[a:b] = fit
     return PumpFit(q=model, used=True, fitted=ok, beats=beats, shape_chi2=chi2,
                    reason=f"{len(ok)} of {len(beats)} beats replayed from their fitted half-sine (beat-averaged "
@@ -120,22 +122,17 @@ def fit_pump(t_s: np.ndarray, q: np.ndarray, onsets: np.ndarray) -> PumpFit:
 
 def _shape_chi2(phases: list[np.ndarray], resids: list[np.ndarray]) -> float:
     """Chi-square per bin of the beat-averaged residual over the stroke and a little either side
-    (phase -0.25 to 1.25 of the systole, where a wrong shape or timing shows)."""
-    edges = np.linspace(-0.25, 1.25, SHAPE_BINS + 1)
-    per_beat = np.full((len(phases), SHAPE_BINS), np.nan)
-    for i, (ph, r) in enumerate(zip(phases, resids)):
-        idx = np.digitize(ph, edges) - 1
-        sel = (idx >= 0) & (idx < SHAPE_BINS)
-        sums = np.bincount(idx[sel], weights=r[sel], minlength=SHAPE_BINS)
-        cnt = np.bincount(idx[sel], minlength=SHAPE_BINS)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            per_beat[i] = sums / cnt
-    n = np.sum(np.isfinite(per_beat), axis=0)
+    (phase -0.25 to 1.25 of the systole, where a wrong shape or timing shows): ``signals.phase_binned``
+    on that span, bins that at least 3 beats reach."""
+    span = [(np.asarray(ph) + 0.25) / 1.5 for ph in phases]  # the span onto phase_binned's [0, 1)
+    keep = [(u >= 0.0) & (u < 1.0) for u in span]
+    phase = np.concatenate([u[m] for u, m in zip(span, keep)])
+    r = np.concatenate([np.asarray(x)[m] for x, m in zip(resids, keep)])
+    beat = np.concatenate([np.full(int(m.sum()), i) for i, m in enumerate(keep)])
+    m, se, n = signals.phase_binned(r, beat, phase, np.arange(len(span)), SHAPE_BINS)
     good = n >= 3
     if not good.any():
         return float("nan")
-    m = np.nanmean(per_beat[:, good], axis=0)
-    se = np.nanstd(per_beat[:, good], axis=0, ddof=1) / np.sqrt(n[good])
-    if not np.all(se > 0):
+    if not np.all(se[good] > 0):
         return float("inf")  # no scatter at all (a noiseless record): nothing to denoise, and no test
-    return float(np.mean((m / se) ** 2))
+    return float(np.mean((m[good] / se[good]) ** 2))
