@@ -101,7 +101,8 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    return intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows) + _pump_experiment(rows) + fig
+    return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows)
+            + _pump_experiment(rows) + fig)
 
 
 def _replicate(bench_rows: list[dict]) -> str:
