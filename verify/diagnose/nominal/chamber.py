@@ -61,6 +61,14 @@ GAIN_SLOT = {PF: (A_GAIN_REL_FLUID, A_OFFSET_FLUID_mmHg), PA: (A_GAIN_REL_AIR, A
 # logged flow (verify.diagnose.pump_waveform) instead of the logged flow with the flowmeter's noise. Off: the
 # committed benchmark and threshold are the logged flow's; verify.benchmarks.chamber_pump_input turns it on.
 PUMP_WAVEFORM = False
+# CHOICE (session 16): the beats around a set-point change are replayed and used like any other. Until session 15
+# the beat holding a change and the next were left out: an early replay, before the exact spool and tick
+# placement, failed there by several mmHg. Re-measured on none 7600 (changes at 17.1 and 17.3 s), the two beats
+# leave 1.2-1.5 x the noise estimate on the pressures and 1.3-3.0 on w, where the other beats leave a median of
+# 1.1-1.2 and 1.8 (at most 1.8 and 3.2). Those beats swing the valve across its range, so they are where a supply
+# that droops with the opening shows: supply_droop 3201, answered `none` with them left out, is named with them
+# (held-out improvement 34 %, BIC -819). True restores the old windows (the committed rows before session 16).
+SKIP_SETPOINT_BEATS = False
 
 NS = 4  # spool sub-points per model step (midpoint rule on the exact spool trajectory)
 
@@ -307,15 +315,12 @@ class Chamber(NominalModel):
                            "replays only enabled stretches", file=src, field="enabled",
                            row=int(beats[0] + np.argmax(en[beats[0]:beats[-1]] != 1)) + 1)
         dq = np.gradient(q, 1.0 / fs)
-        # CHOICE: a set-point change resets the integrator and swings the valve across its range for a
-        # beat or two; the beat holding a change and the next one are not used (an earlier replay, before
-        # the exact spool and tick placement, failed there by several mmHg; not re-measured since).
         sp = np.stack([df["slope_mL_per_mmHg"].to_numpy(float)[0:2 * m:2],
                        df["intercept_mL"].to_numpy(float)[0:2 * m:2]])
         change = np.flatnonzero(np.any(np.diff(sp, axis=1) != 0, axis=0)) + 1
         skip = np.zeros(beats.size - 1, dtype=bool)
         skip[0] = True  # CHOICE: the first beat has no preceding command history in the record
-        for c in change:
+        for c in change if SKIP_SETPOINT_BEATS else ():  # see SKIP_SETPOINT_BEATS
             k = int(np.searchsorted(beats, c, side="right")) - 1
             skip[max(k, 0):k + 2] = True
         noise = {PF: _noise_sd(pf), PA: _noise_sd(pa), W: _noise_sd(w), DP: _noise_sd(pf - pa)}
