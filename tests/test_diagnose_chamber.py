@@ -169,3 +169,25 @@ def test_the_logged_command_tells_a_channel_skew_from_a_sensor_lag(seed, channel
         assert back.verdict == {"supported": "contradicted", "contradicted": "supported"}[chk.verdict], back
         assert skew_check(raw, phase, tuple(cand), tuple(cand), spans) is None
     assert verdicts == {"channel_skew": "supported", "sensor_lag": "contradicted"}
+
+
+def test_the_beats_around_a_set_point_change_are_replayed_like_the_others(monkeypatch):
+    from verify.diagnose.nominal import chamber
+
+    syn = synthesize("none", 21, 15.0)
+    nom, data = _prepared(syn)
+    t_beat = data.t_s[data.beat_starts]
+    around = set()
+    for c in syn.truth["operating"]["setpoint_changes"]:
+        k = int(np.searchsorted(t_beat, c["t_s"], side="right")) - 1
+        around |= {k, k + 1}
+    assert around and data.meta["skipped_beats"] == [0]  # only the first beat, which has no command history
+    f = Engine(nom, data, families=[]).fit([])
+    for ch in ("p_fluid_mmHg", "p_air_mmHg", "w_mm"):
+        rms = {k: float(np.sqrt(np.mean(f.resid[ch][a:b] ** 2)))
+               for k, (a, b) in enumerate(zip(data.beat_starts[:-1], data.beat_starts[1:])) if k}
+        others = max(v for k, v in rms.items() if k not in around)
+        assert max(rms[k] for k in around if k in rms) < 1.5 * others, ch
+    monkeypatch.setattr(chamber, "SKIP_SETPOINT_BEATS", True)  # the windows before session 16
+    old = nom.prepare(Recording(syn.recording, syn.sidecar, "synth"))
+    assert set(old.meta["skipped_beats"]) == {0} | {k for k in around if k < old.beat_starts.size - 1}
