@@ -88,3 +88,27 @@ def test_section_pairs_the_pump_experiment_with_the_committed_rows(tmp_path, mon
             "answered none 1.000 -&gt; 1.000; first names changed: air_leak 1 air_leak -&gt; valve_asymmetry, "
             "gas_polytropic 2 none -&gt; gas_polytropic") in html
     assert "replicate (" not in html  # no replicate rows committed here
+
+
+def _write(path, rows):
+    path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+
+
+def test_section_shows_what_using_the_set_point_beats_changed(tmp_path, monkeypatch):
+    now = [bench_row("supply_droop", 1), bench_row("orifice_law", 2, "none"), bench_row("none", 3)]
+    before = [bench_row("supply_droop", 1, "none"), bench_row("orifice_law", 2, "none"), bench_row("none", 3)]
+    _write(tmp_path / "chamber.jsonl", now)
+    (tmp_path / "chamber.json").write_text(json.dumps({"setup": "s", "commit": "c", "date": "d", "machine": "m"}))
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    assert "set-point change</strong>" not in section.build(ReportContext(out_dir=tmp_path))  # nothing kept
+    _write(tmp_path / "chamber_skip_setpoint.jsonl", before)
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert ("benchmark (3 cases): right family named first 0.000 -&gt; 0.500, no effect answered none 1.000 -&gt; "
+            "1.000, parameters within 20 % - -&gt; 1.000; first names changed: supply_droop 1 none -&gt; "
+            "supply_droop") in html
+    # the pump experiment was run against the earlier rows, so it is paired with them: it changed nothing there
+    _write(tmp_path / "chamber_pump_input.jsonl", [dict(r, pump_input={"used": True}) for r in before])
+    (tmp_path / "chamber_pump_input.json").write_text(json.dumps({"setup": "p", "commit": "p-c", "date": "d"}))
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert ("benchmark (3 cases, the fit used on 3): right family named first 0.000 -&gt; 0.000, no effect answered "
+            "none 1.000 -&gt; 1.000; first names changed: none") in html

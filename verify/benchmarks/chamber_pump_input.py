@@ -48,22 +48,23 @@ def pump_case(row: dict) -> dict:
         chamber.PUMP_WAVEFORM = was
 
 
-def paired(committed: list[dict], rows: list[dict]) -> dict:
-    """Scores of both runs on the cases ``rows`` holds, and the cases whose first name changed."""
+def paired(committed: list[dict], rows: list[dict], names: tuple[str, str] = ("logged_flow", "fitted_pump")) -> dict:
+    """Scores of both runs on the cases ``rows`` holds, and the cases whose first name changed; ``names`` are the
+    keys of the ``committed`` run and of ``rows`` (the report's set-point paragraph pairs two committed runs)."""
     from verify.benchmarks.diagnose_chamber import score
 
+    a, b = names
     new = {(r["effect"], r["seed"]): r for r in rows}
     old = [r for r in committed if (r["effect"], r["seed"]) in new]
     mine = [new[(r["effect"], r["seed"])] for r in old]
     keys = ("chamber_family_accuracy", "chamber_family_accuracy_ci95", "chamber_none_accuracy",
             "chamber_param_within_20pct")
     s_old, s_new = score(old), score(mine)
-    return {"cases": len(old), "logged_flow": {k: s_old.get(k) for k in keys},
-            "fitted_pump": {k: s_new.get(k) for k in keys},
-            "changed": [{"effect": o["effect"], "seed": o["seed"], "logged_flow": o["named"], "fitted_pump": n["named"]}
+    return {"cases": len(old), a: {k: s_old.get(k) for k in keys}, b: {k: s_new.get(k) for k in keys},
+            "changed": [{"effect": o["effect"], "seed": o["seed"], a: o["named"], b: n["named"]}
                         for o, n in zip(old, mine) if o["named"] != n["named"]],
-            "param_changed": [{"effect": o["effect"], "seed": o["seed"], "logged_flow": o["param_ok"],
-                               "fitted_pump": n["param_ok"]} for o, n in zip(old, mine)
+            "param_changed": [{"effect": o["effect"], "seed": o["seed"], a: o["param_ok"], b: n["param_ok"]}
+                              for o, n in zip(old, mine)
                               if o["correct"] and n["correct"] and o["param_ok"] != n["param_ok"]],
             "pump_fit_used": sum(bool((r.get("pump_input") or {}).get("used")) for r in mine)}
 

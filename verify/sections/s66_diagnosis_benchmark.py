@@ -16,6 +16,8 @@ from pathlib import Path
 ORDER = 66
 TITLE = "Diagnosis: the chamber benchmark (committed run)"
 RESULTS = Path(__file__).resolve().parents[2] / "data" / "benchmarks"
+# the committed runs before session 16, with the beats around a set-point change left out (same recordings)
+EARLIER = {"benchmark": "chamber_skip_setpoint.jsonl", "replicate": "chamber_replicate_skip_setpoint.jsonl"}
 GOALS = {"chamber_family_accuracy": 0.90, "chamber_none_accuracy": 0.90, "chamber_param_within_20pct": 0.80}
 
 
@@ -102,7 +104,7 @@ def build(ctx) -> str:
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
     return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows)
-            + _pump_experiment(rows) + fig)
+            + _setpoint_beats(rows) + _pump_experiment(rows) + fig)
 
 
 def _replicate(bench_rows: list[dict]) -> str:
@@ -145,8 +147,11 @@ def _pump_experiment(bench_rows: list[dict]) -> str:
         return ""
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
     rows = read_log(log)
-    rep = RESULTS / "chamber_replicate.jsonl"
-    samples = {"replicate": read_log(rep) if rep.exists() else [], "benchmark": bench_rows}
+    # the experiment was paired with the rows of its day: the earlier runs where they are kept (EARLIER)
+    earlier = {k: RESULTS / f for k, f in EARLIER.items()}
+    rep = earlier["replicate"] if earlier["replicate"].exists() else RESULTS / "chamber_replicate.jsonl"
+    samples = {"replicate": read_log(rep) if rep.exists() else [],
+               "benchmark": read_log(earlier["benchmark"]) if earlier["benchmark"].exists() else bench_rows}
     parts = []
     for name, committed in samples.items():
         p = paired(committed, rows)
@@ -165,6 +170,37 @@ def _pump_experiment(bench_rows: list[dict]) -> str:
             f"({html.escape(meta['setup'])}; run on commit {html.escape(meta['commit'])}, "
             f"{html.escape(meta['date'])}). Committed rows -> the experiment's, on the same recordings: "
             f"{html.escape('; '.join(parts))}. {html.escape(meta.get('note', ''))}</p>")
+
+
+def _setpoint_beats(bench_rows: list[dict]) -> str:
+    """The committed runs against the same cases with the beats around a set-point change left out (the runs
+    before session 16, kept as EARLIER): what using those beats changed."""
+    from verify.benchmarks.chamber_pump_input import paired
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    rep = RESULTS / "chamber_replicate.jsonl"
+    now = {"benchmark": bench_rows, "replicate": read_log(rep) if rep.exists() else []}
+    parts = []
+    for name, f in EARLIER.items():
+        if not (RESULTS / f).exists() or not now[name]:
+            continue
+        p = paired(read_log(RESULTS / f), now[name], ("left_out", "used"))
+        if not p["cases"]:
+            continue
+        fig = {k: {m: _fmt(p[m][k]) for m in ("left_out", "used")}
+               for k in ("chamber_family_accuracy", "chamber_none_accuracy", "chamber_param_within_20pct")}
+        changed = ", ".join(f"{c['effect']} {c['seed']} {c['left_out']} -> {c['used']}" for c in p["changed"]) or "none"
+        parts.append(f"{name} ({p['cases']} cases): right family named first "
+                     f"{fig['chamber_family_accuracy']['left_out']} -> {fig['chamber_family_accuracy']['used']}, "
+                     f"no effect answered none {fig['chamber_none_accuracy']['left_out']} -> "
+                     f"{fig['chamber_none_accuracy']['used']}, parameters within 20 % "
+                     f"{fig['chamber_param_within_20pct']['left_out']} -> {fig['chamber_param_within_20pct']['used']}"
+                     f"; first names changed: {changed}")
+    if not parts:
+        return ""
+    return ("<p><strong>The beats around a set-point change</strong> are replayed and used since session 16; before, "
+            "they were left out. The same recordings, with them left out -> used: "
+            f"{html.escape('; '.join(parts))}.</p>")
 
 
 def _fmt(x: float | None) -> str:
