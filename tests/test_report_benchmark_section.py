@@ -112,3 +112,4 @@ def test_section_shows_what_using_the_set_point_beats_changed(tmp_path, monkeypa
     html = section.build(ReportContext(out_dir=tmp_path))
     assert ("benchmark (3 cases, the fit used on 3): right family named first 0.000 -&gt; 0.000, no effect answered "
             "none 1.000 -&gt; 1.000; first names changed: none") in html
+    assert "The rows it was run against (those of its day, before the set-point beats were used)" in html

@@ -138,7 +138,8 @@ def _replicate(bench_rows: list[dict]) -> str:
 
 def _pump_experiment(bench_rows: list[dict]) -> str:
     """The fitted-pump-flow experiment (``verify.benchmarks.chamber_pump_input``), where its rows are committed:
-    per sample, the committed rows against the experiment's on the same cases, and the first names it changed."""
+    per sample, the rows it was run against (EARLIER where kept, else the committed ones) against the experiment's
+    on the same cases, and the first names it changed."""
     from verify.benchmarks.chamber_pump_input import paired
     from verify.benchmarks.diagnose_chamber import read_log
 
@@ -166,9 +167,11 @@ def _pump_experiment(bench_rows: list[dict]) -> str:
                      f"{_fmt(nones['logged_flow'])} -> {_fmt(nones['fitted_pump'])}; first names changed: {changed}")
     if not parts:
         return ""
+    against = ("The rows it was run against (those of its day, before the set-point beats were used)"
+               if any(f.exists() for f in earlier.values()) else "Committed rows")
     return (f"<p><strong>Experiment, not the engine: the pump flow replayed from its fitted half-sine</strong> "
             f"({html.escape(meta['setup'])}; run on commit {html.escape(meta['commit'])}, "
-            f"{html.escape(meta['date'])}). Committed rows -> the experiment's, on the same recordings: "
+            f"{html.escape(meta['date'])}). {against} -> the experiment's, on the same recordings: "
             f"{html.escape('; '.join(parts))}. {html.escape(meta.get('note', ''))}</p>")
 
 
