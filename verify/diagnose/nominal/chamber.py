@@ -67,7 +67,8 @@ PUMP_WAVEFORM = False
 # leave 1.2-1.5 x the noise estimate on the pressures and 1.3-3.0 on w, where the other beats leave a median of
 # 1.1-1.2 and 1.8 (at most 1.8 and 3.2). Those beats swing the valve across its range, so they are where a supply
 # that droops with the opening shows: supply_droop 3201, answered `none` with them left out, is named with them
-# (held-out improvement 34 %, BIC -819). True restores the old windows (the committed rows before session 16).
+# (held-out improvement 34 %, BIC -819). True restores the old windows (the committed rows before session 16;
+# docs/synth.md has the benchmark run again with them).
 SKIP_SETPOINT_BEATS = False
 
 NS = 4  # spool sub-points per model step (midpoint rule on the exact spool trajectory)
