@@ -316,14 +316,14 @@ class Chamber(NominalModel):
                            "replays only enabled stretches", file=src, field="enabled",
                            row=int(beats[0] + np.argmax(en[beats[0]:beats[-1]] != 1)) + 1)
         dq = np.gradient(q, 1.0 / fs)
-        sp = np.stack([df["slope_mL_per_mmHg"].to_numpy(float)[0:2 * m:2],
-                       df["intercept_mL"].to_numpy(float)[0:2 * m:2]])
-        change = np.flatnonzero(np.any(np.diff(sp, axis=1) != 0, axis=0)) + 1
         skip = np.zeros(beats.size - 1, dtype=bool)
         skip[0] = True  # CHOICE: the first beat has no preceding command history in the record
-        for c in change if SKIP_SETPOINT_BEATS else ():  # see SKIP_SETPOINT_BEATS
-            k = int(np.searchsorted(beats, c, side="right")) - 1
-            skip[max(k, 0):k + 2] = True
+        if SKIP_SETPOINT_BEATS:  # the windows before session 16 (see there)
+            sp = np.stack([df["slope_mL_per_mmHg"].to_numpy(float)[0:2 * m:2],
+                           df["intercept_mL"].to_numpy(float)[0:2 * m:2]])
+            for c in np.flatnonzero(np.any(np.diff(sp, axis=1) != 0, axis=0)) + 1:
+                k = int(np.searchsorted(beats, c, side="right")) - 1
+                skip[max(k, 0):k + 2] = True
         noise = {PF: _noise_sd(pf), PA: _noise_sd(pa), W: _noise_sd(w), DP: _noise_sd(pf - pa)}
         area = float(recording.sidecar.get("orifice_area_in2", BENCH.loop.orifice_area_in2))
         return Prepared(
