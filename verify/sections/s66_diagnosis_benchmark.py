@@ -103,20 +103,21 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows)
-            + _setpoint_beats(rows) + _pump_experiment(rows) + fig)
+    rep_log = RESULTS / "chamber_replicate.jsonl"
+    rep_rows = read_log(rep_log) if rep_log.exists() else []  # read once: two paragraphs use it
+    return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows, rep_rows)
+            + _setpoint_beats(rows, rep_rows) + _pump_experiment(rows) + fig)
 
 
-def _replicate(bench_rows: list[dict]) -> str:
-    """The independent replicate on fresh seeds (``verify.benchmarks.chamber_replicate``), where one is committed,
-    and the two pooled (``bench_rows``: the benchmark's)."""
-    from verify.benchmarks.diagnose_chamber import read_log, wilson_ci95
+def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
+    """The independent replicate on fresh seeds (``verify.benchmarks.chamber_replicate``; ``rows``, its committed
+    log), where one is committed, and the two pooled (``bench_rows``: the benchmark's)."""
+    from verify.benchmarks.diagnose_chamber import wilson_ci95
 
-    log, meta_path = RESULTS / "chamber_replicate.jsonl", RESULTS / "chamber_replicate.json"
-    if not log.exists() or not meta_path.exists():
+    meta_path = RESULTS / "chamber_replicate.json"
+    if not rows or not meta_path.exists():
         return ""
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    rows = read_log(log)
 
     def frac(rs: list[dict], none: bool) -> str:
         """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
@@ -175,14 +176,13 @@ def _pump_experiment(bench_rows: list[dict]) -> str:
             f"{html.escape('; '.join(parts))}. {html.escape(meta.get('note', ''))}</p>")
 
 
-def _setpoint_beats(bench_rows: list[dict]) -> str:
-    """The committed runs against the same cases with the beats around a set-point change left out (the runs
-    before session 16, kept as EARLIER): what using those beats changed."""
+def _setpoint_beats(bench_rows: list[dict], rep_rows: list[dict]) -> str:
+    """The committed runs (benchmark and replicate) against the same cases with the beats around a set-point
+    change left out (the runs before session 16, kept as EARLIER): what using those beats changed."""
     from verify.benchmarks.chamber_pump_input import paired
     from verify.benchmarks.diagnose_chamber import read_log
 
-    rep = RESULTS / "chamber_replicate.jsonl"
-    now = {"benchmark": bench_rows, "replicate": read_log(rep) if rep.exists() else []}
+    now = {"benchmark": bench_rows, "replicate": rep_rows}
     parts = []
     for name, f in EARLIER.items():
         if not (RESULTS / f).exists() or not now[name]:
