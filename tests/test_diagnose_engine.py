@@ -347,8 +347,17 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
     assert not passes_naming_tests(**dict(ok, improvement_raw=-0.02), verdict="undecided")
     for field, bad in (("improvement", 0.01), ("delta_bic", 1.0)):  # support waives the raw test, nothing else
         assert not passes_naming_tests(**dict(ok, **{field: bad}), verdict="supported"), field
+    # the held-out test alone: above its own threshold the BIC is not asked; the raw test and a veto still are
+    unsupported = dict(ok, delta_bic=3.0)
+    assert not passes_naming_tests(**unsupported) and not passes_naming_tests(**unsupported, threshold_alone=0.25)
+    assert passes_naming_tests(**unsupported, threshold_alone=0.15)
+    assert not passes_naming_tests(**dict(unsupported, improvement_raw=-0.02), threshold_alone=0.15)
+    assert not passes_naming_tests(**dict(unsupported, improvement_raw=-0.02), verdict="supported",
+                                   threshold_alone=0.15)  # support does not waive the raw test there
+    assert not passes_naming_tests(**unsupported, verdict="contradicted", threshold_alone=0.15)
 
-    thr_pct = 100.0 * json.loads((THRESHOLD_DIR / "chamber.json").read_text())["heldout_improvement"]
+    thr = json.loads((THRESHOLD_DIR / "chamber.json").read_text())
+    thr_pct, alone_pct = 100.0 * thr["heldout_improvement"], 100.0 * thr["heldout_improvement_alone"]
     rows = [r for line in (ROOT / "data" / "benchmarks" / "chamber.jsonl").read_text().splitlines()
             for r in json.loads(line)["ranking"]]
     assert len(rows) > 1000 and 0 < sum(r["significant"] for r in rows) < len(rows)
@@ -356,7 +365,9 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
         verdict = (r.get("side_evidence") or {}).get("verdict")
         args = (r["heldout_improvement_pct"], r["heldout_improvement_raw_pct"], r["delta_bic"])
         se = r.get("heldout_improvement_raw_se_pct", 0.0)
-        assert passes_naming_tests(*args, thr_pct, verdict, se) is r["significant"], r["key"]
+        assert passes_naming_tests(*args, thr_pct, verdict, se, alone_pct) is r["significant"], r["key"]
+        assert r.get("named_on_heldout_alone", False) is (
+            r["significant"] and not passes_naming_tests(*args, thr_pct, verdict, se)), r["key"]
         assert would_pass_other_tests(r) is passes_naming_tests(*args, -np.inf, verdict, se)
 
 
@@ -388,6 +399,35 @@ def test_the_raw_held_out_test_fails_only_a_candidate_worse_beyond_its_standard_
     assert f"{row['heldout_improvement_raw_pct']:.2f} +- {row['heldout_improvement_raw_se_pct']:.2f} %" in fragment(d, "")
 
 
+def test_a_family_the_bic_does_not_support_is_named_on_a_large_enough_held_out_improvement_alone():
+    """Engine wiring of passes_alone: with the gated test shut (an infinite threshold) a planted series resistance
+    is named only through the held-out-alone threshold, marked so in its ranking row and on the page; with that
+    threshold above its improvement, or absent, the answer is none."""
+    from verify.diagnose.report_page import fragment
+
+    rec, _ = make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)
+    data = NOM.prepare(rec)
+    fams = [SeriesResistance]
+    d = Engine(NOM, data, families=fams, threshold={"heldout_improvement": np.inf, "heldout_improvement_alone": 0.05,
+                                                    "unexplained_chi2": np.inf}).run()
+    row = next(r for r in d.ranking if r.get("key") == "series_resistance")
+    assert d.effect == "series_resistance" and row["named_on_heldout_alone"] and row["heldout_improvement_pct"] > 5
+    page = fragment(d, "")
+    assert "named on the held-out test alone" in page and "a held-out improvement above 5.0 %" in page
+    for alone in (row["heldout_improvement_pct"] / 100 + 0.01, None):
+        thr = {"heldout_improvement": np.inf, "unexplained_chi2": np.inf}
+        if alone is not None:
+            thr["heldout_improvement_alone"] = alone
+        d = Engine(NOM, data, families=fams, threshold=thr).run()
+        assert d.effect == "none" and not any(r.get("named_on_heldout_alone") for r in d.ranking), alone
+        assert "named on the held-out test alone" not in fragment(d, "")
+    # with both tests open, the BIC-supported path names it, and the row is not marked
+    d = Engine(NOM, data, families=fams, threshold={"heldout_improvement": 0.05, "heldout_improvement_alone": 0.05,
+                                                    "unexplained_chi2": np.inf}).run()
+    row = next(r for r in d.ranking if r.get("key") == "series_resistance")
+    assert d.effect == "series_resistance" and row["delta_bic"] < 0 and "named_on_heldout_alone" not in row
+
+
 def _null_ranking_row(key, imp_pct, raw_pct, d_bic, se_pct=0.5, verdict=None):
     row = {"key": key, "heldout_improvement_pct": imp_pct, "heldout_improvement_raw_pct": raw_pct,
            "heldout_improvement_raw_se_pct": se_pct, "delta_bic": d_bic}
@@ -401,7 +441,7 @@ def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_thr
     the threshold is the margin over the second, floored; a contradicted candidate never counts."""
     from types import SimpleNamespace
 
-    from verify.diagnose.null_runs import gated_threshold, null_row
+    from verify.diagnose.null_runs import alone_threshold, gated_threshold, null_row
 
     ranking = [_null_ranking_row("a", 30.0, 1.0, +4.0),            # a big improvement the BIC stops
                _null_ranking_row("b", 8.0, -3.0, -6.0, se_pct=0.5),  # raw worse by 6 standard errors
@@ -410,11 +450,16 @@ def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_thr
                _null_ranking_row("e", 99.0, 5.0, -50.0)]            # a later step's row: not a candidate
     row = null_row(7, SimpleNamespace(ranking=ranking), 4)
     assert row == {"seed": 7, "best_family": "a", "best_improvement": 0.30, "best_gated_family": "c",
-                   "best_gated_improvement": 0.06}
+                   "best_gated_improvement": 0.06, "best_alone_family": "a", "best_alone_improvement": 0.30}
     none_pass = null_row(8, SimpleNamespace(ranking=ranking[:2]), 2)
     assert none_pass["best_gated_family"] is None and none_pass["best_gated_improvement"] == 0.0
     assert gated_threshold([row, none_pass], floor=0.02, margin=1.5) == pytest.approx(0.09)
     assert gated_threshold([none_pass], floor=0.02, margin=1.5) == 0.02
+    # without the BIC: the raw test and the veto still count; never below the gated threshold
+    no_bic = null_row(9, SimpleNamespace(ranking=[ranking[1], ranking[3]]), 2)
+    assert no_bic["best_alone_family"] is None and no_bic["best_alone_improvement"] == 0.0
+    assert alone_threshold([row, none_pass], floor=0.02, margin=1.5) == pytest.approx(0.45)
+    assert alone_threshold([no_bic], floor=0.02, margin=1.5) == 0.02
 
 
 def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_null_runs():
@@ -423,8 +468,8 @@ def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_nul
     import json
 
     from verify.diagnose import calibrate, calibrate_chamber
-    from verify.diagnose.engine import THRESHOLD_DIR
-    from verify.diagnose.null_runs import gated_threshold
+    from verify.diagnose.engine import THRESHOLD_DIR, load_threshold
+    from verify.diagnose.null_runs import alone_threshold, gated_threshold
 
     for name, mod in (("windkessel2.json", calibrate), ("chamber.json", calibrate_chamber)):
         j = json.loads((THRESHOLD_DIR / name).read_text())
@@ -433,3 +478,11 @@ def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_nul
         thr = gated_threshold(rows, mod.FLOOR, mod.MARGIN)
         assert j["heldout_improvement"] == pytest.approx(thr, rel=1e-12), name
         assert f"= {100 * thr:.2f} %" in j["how"], name
+    # the chamber's held-out-alone threshold likewise; the Windkessel's calibration has none (no such test)
+    j = json.loads((THRESHOLD_DIR / "chamber.json").read_text())
+    alone = alone_threshold(j["null_runs"], calibrate_chamber.FLOOR, calibrate_chamber.MARGIN)
+    assert j["heldout_improvement_alone"] == pytest.approx(alone, rel=1e-12) and alone >= j["heldout_improvement"]
+    assert f"held-out-alone threshold = max(the first, {calibrate_chamber.MARGIN:g} x that) = {100 * alone:.2f} %" \
+        in j["how"]
+    assert "heldout_improvement_alone" not in json.loads((THRESHOLD_DIR / "windkessel2.json").read_text())
+    assert not np.isfinite(load_threshold(NOM).get("heldout_improvement_alone", np.inf))

@@ -102,6 +102,7 @@ def test_section_shows_what_using_the_set_point_beats_changed(tmp_path, monkeypa
     monkeypatch.setattr(section, "RESULTS", tmp_path)
     assert "set-point change</strong>" not in section.build(ReportContext(out_dir=tmp_path))  # nothing kept
     _write(tmp_path / "chamber_skip_setpoint.jsonl", before)
+    _write(tmp_path / "chamber_bic_required.jsonl", now)  # the run after it (session 16's), kept in session 17
     html = section.build(ReportContext(out_dir=tmp_path))
     assert ("benchmark (3 cases): right family named first 0.000 -&gt; 0.500, no effect answered none 1.000 -&gt; "
             "1.000, parameters within 20 % - -&gt; 1.000; first names changed: supply_droop 1 none -&gt; "
@@ -113,3 +114,27 @@ def test_section_shows_what_using_the_set_point_beats_changed(tmp_path, monkeypa
     assert ("benchmark (3 cases, the fit used on 3): right family named first 0.000 -&gt; 0.000, no effect answered "
             "none 1.000 -&gt; 1.000; first names changed: none") in html
     assert "The rows it was run against (those of its day, before the set-point beats were used)" in html
+
+
+def test_each_kept_change_is_paired_with_the_run_after_it(tmp_path, monkeypatch):
+    """HISTORY is a chain: the set-point runs are paired with the kept session-16 runs once those are kept, and
+    those with the committed rows; a change whose later run is missing shows nothing."""
+    oldest = [bench_row("supply_droop", 1, "none"), bench_row("gas_polytropic", 2, "none"), bench_row("none", 3)]
+    middle = [bench_row("supply_droop", 1), bench_row("gas_polytropic", 2, "none"), bench_row("none", 3)]
+    now = [bench_row("supply_droop", 1), bench_row("gas_polytropic", 2), bench_row("none", 3, "orifice_law")]
+    _write(tmp_path / "chamber.jsonl", now)
+    (tmp_path / "chamber.json").write_text(json.dumps({"setup": "s", "commit": "c", "date": "d", "machine": "m"}))
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    _write(tmp_path / "chamber_skip_setpoint.jsonl", oldest)
+    _write(tmp_path / "chamber_replicate_bic_required.jsonl", middle)  # a replicate kept, its later run missing
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "set-point change</strong>" not in html and "test alone</strong>" not in html
+    _write(tmp_path / "chamber_bic_required.jsonl", middle)
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert ("set-point change</strong> are replayed and used since session 16; before, they were left out. The same "
+            "recordings, with them left out -&gt; used: benchmark (3 cases): right family named first 0.000 -&gt; "
+            "0.500") in html and "supply_droop 1 none -&gt; supply_droop." in html
+    assert ("The held-out test alone</strong> names a family since session 17") in html
+    assert ("benchmark (3 cases): right family named first 0.500 -&gt; 1.000, no effect answered none 1.000 -&gt; "
+            "0.000") in html
+    assert "first names changed: gas_polytropic 2 none -&gt; gas_polytropic, none 3 none -&gt; orifice_law." in html

@@ -35,7 +35,8 @@ def diagnose_synth(syn, effect: str, seed: int) -> dict:
     d = diagnose(Recording(syn.recording, syn.sidecar, f"synth-{effect}-{seed}"), Chamber())
     keep = ("key", "heldout_improvement_pct", "heldout_improvement_raw_pct", "heldout_improvement_raw_se_pct",
             "heldout_improvement_unprofiled_pct",
-            "delta_aic", "delta_bic", "significant", "aliases", "parameters", "side_evidence", "raw_test_waived")
+            "delta_aic", "delta_bic", "significant", "aliases", "parameters", "side_evidence", "raw_test_waived",
+            "named_on_heldout_alone")
     ranking = [{k: r[k] for k in keep if k in r} for r in d.ranking if r.get("applicable", True)]
     return {"effect": effect, "seed": seed, "named": d.effect, "effects": list(d.effects),
             "parameters": d.parameters, "truth": syn.truth, "timing_s": d.timing_s, "ranking": ranking,

@@ -339,11 +339,25 @@ class Engine:
         share = (mb["J_raw_per_beat"] - mc["J_raw_per_beat"]) / mb["J_raw"] if mb["J_raw"] > 0 else np.zeros(1)
         raw_se = float(np.std(share, ddof=1) * np.sqrt(share.size)) if share.size > 1 else 0.0
         d_bic = mc["bic"] - mb["bic"]
-        sig = passes_naming_tests(imp, imp_raw, d_bic, self.threshold["heldout_improvement"], raw_se=raw_se)
+        sig = passes_naming_tests(imp, imp_raw, d_bic, self.threshold["heldout_improvement"], raw_se=raw_se,
+                                  threshold_alone=self._threshold_alone())
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
                     "heldout_improvement_raw_se": raw_se,
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
+        self._mark_alone(out)
         return out
+
+    def _threshold_alone(self) -> float:
+        return float(self.threshold.get("heldout_improvement_alone", np.inf))
+
+    def _mark_alone(self, cmp: dict) -> None:
+        """``named_on_heldout_alone``: significant, and only through ``passes_alone`` (the BIC does not support it)."""
+        cmp.pop("named_on_heldout_alone", None)
+        if cmp["significant"] and not passes_naming_tests(
+                cmp["heldout_improvement"], cmp["heldout_improvement_raw"], cmp["delta_bic"],
+                self.threshold["heldout_improvement"], (cmp.get("side_evidence") or {}).get("verdict"),
+                cmp["heldout_improvement_raw_se"]):
+            cmp["named_on_heldout_alone"] = True
 
     def _side_evidence(self, base: Fit, cand: Fit, cmp: dict) -> None:
         """Add the nominal's independent evidence (``side_evidence``: candidate against base, on the held-out
@@ -364,9 +378,11 @@ class Engine:
         cmp["side_evidence"] = ev
         raw, raw_se = cmp["heldout_improvement_raw"], cmp["heldout_improvement_raw_se"]
         cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], raw, cmp["delta_bic"],
-                                                 self.threshold["heldout_improvement"], ev["verdict"], raw_se)
+                                                 self.threshold["heldout_improvement"], ev["verdict"], raw_se,
+                                                 self._threshold_alone())
         if cmp["significant"] and not passes_raw_test(raw, raw_se):
             cmp["raw_test_waived"] = True
+        self._mark_alone(cmp)
 
     def run(self) -> Diagnosis:
         t0 = time.perf_counter()
@@ -626,19 +642,38 @@ def pick_among_tied(tied: Sequence[str], cmp: Mapping[str, dict],
 
 
 def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,
-                        verdict: str | None = None, raw_se: float = 0.0) -> bool:
+                        verdict: str | None = None, raw_se: float = 0.0,
+                        threshold_alone: float = np.inf) -> bool:
     """The naming tests, in the one place they are written (``Engine.compare``, ``Engine._side_evidence``, and
-    the threshold's calibration, which asks with ``threshold=-inf`` what the other tests let through).
+    the thresholds' calibration, which asks with ``threshold=-inf`` what the other tests let through).
 
     A held-out improvement (profiled) above the threshold, a lower BIC, and a raw held-out error that is not
     worse (``passes_raw_test``); the nominal's independent evidence (``verdict``), where there is any, vetoes a
-    ``contradicted`` hypothesis and stands in for the raw test when it ``supported`` it. ``improvement`` and
-    ``threshold`` in the same unit, as ``improvement_raw`` and ``raw_se``.
+    ``contradicted`` hypothesis and stands in for the raw test when it ``supported`` it. Or, without the BIC,
+    a held-out improvement above ``threshold_alone`` and a raw held-out error that is not worse (``passes_alone``).
+    ``improvement`` and both thresholds in the same unit, as ``improvement_raw`` and ``raw_se``.
     """
     if verdict == "contradicted":
         return False
-    return bool(improvement > threshold and delta_bic < 0.0
-                and (passes_raw_test(improvement_raw, raw_se) or verdict == "supported"))
+    return bool((improvement > threshold and delta_bic < 0.0
+                 and (passes_raw_test(improvement_raw, raw_se) or verdict == "supported"))
+                or passes_alone(improvement, improvement_raw, threshold_alone, raw_se))
+
+
+def passes_alone(improvement: float, improvement_raw: float, threshold_alone: float, raw_se: float = 0.0) -> bool:
+    """The held-out test alone: an improvement above ``threshold_alone`` and a raw held-out error not worse.
+
+    CHOICE (session 17): an effect that shows only in rare events (a supply that droops with the opening shows
+    where a set-point change swings the valve across its range) cannot be supported by the training's BIC when
+    the training beats hold one such event or none, however well the held-out beats that hold one confirm it
+    (benchmark supply_droop 3302: 64 % of the held-out structure removed, training BIC +1.4). The held-out beats
+    are the test the issue names; the BIC guards the weaker improvements. So a larger held-out improvement
+    names a family on its own, at a threshold calibrated like the other on records without any effect, on what
+    the raw test lets through there whatever the BIC (``null_runs.alone_threshold``). Only the raw test stands
+    beside it, never waived by side evidence (that is computed only where the BIC is lower); a ``contradicted``
+    verdict still vetoes (``passes_naming_tests``). A nominal whose threshold file has no
+    ``heldout_improvement_alone`` (the Windkessel's) has no such test (infinite)."""
+    return bool(improvement > threshold_alone and passes_raw_test(improvement_raw, raw_se))
 
 
 def passes_raw_test(improvement_raw: float, raw_se: float = 0.0) -> bool:
@@ -681,7 +716,7 @@ def _rank_row(a: Augmentation, f: Fit, cmp: dict, base: Fit, groups: dict) -> di
             "heldout_improvement_unprofiled_pct": 100.0 * cmp["heldout_improvement_unprofiled"],
             "delta_aic": cmp["delta_aic"], "delta_bic": cmp["delta_bic"], "significant": cmp["significant"],
             "parameters": eff, "aliases": [k for k in groups.get(a.key, []) if k != a.key],
-            **{k: cmp[k] for k in ("side_evidence", "raw_test_waived") if k in cmp}}
+            **{k: cmp[k] for k in ("side_evidence", "raw_test_waived", "named_on_heldout_alone") if k in cmp}}
 
 
 def _param_table(f: Fit, nominal_params: list[Param]) -> dict:
@@ -706,9 +741,12 @@ def load_threshold(nominal: NominalModel) -> dict:
         path = THRESHOLD_DIR / nominal.threshold_file
         if path.exists():
             data = json.loads(path.read_text())
-            return {"heldout_improvement": float(data["heldout_improvement"]),
-                    "unexplained_chi2": float(data["unexplained_chi2"]), "calibrated": True,
-                    "how": data.get("how", ""), "file": path.name}
+            out = {"heldout_improvement": float(data["heldout_improvement"]),
+                   "unexplained_chi2": float(data["unexplained_chi2"]), "calibrated": True,
+                   "how": data.get("how", ""), "file": path.name}
+            if "heldout_improvement_alone" in data:
+                out["heldout_improvement_alone"] = float(data["heldout_improvement_alone"])
+            return out
     return dict(DEFAULT_THRESHOLD, calibrated=False, how="not calibrated: fallback values")
 
 

@@ -16,7 +16,7 @@ from typing import Sequence
 import numpy as np
 
 from verify.diagnose.base import Diagnosis
-from verify.diagnose.engine import passes_naming_tests
+from verify.diagnose.engine import passes_naming_tests, passes_raw_test
 
 
 def would_pass_other_tests(row: dict) -> bool:
@@ -27,21 +27,47 @@ def would_pass_other_tests(row: dict) -> bool:
                                row.get("heldout_improvement_raw_se_pct", 0.0))
 
 
+def would_pass_alone(row: dict) -> bool:
+    """A ranking row's candidate passes what stands beside the held-out-alone threshold (``engine.passes_alone``):
+    a raw held-out error not worse, and no contradicting side evidence; the BIC is not asked."""
+    return ((row.get("side_evidence") or {}).get("verdict") != "contradicted"
+            and passes_raw_test(row["heldout_improvement_raw_pct"], row.get("heldout_improvement_raw_se_pct", 0.0)))
+
+
 def null_row(seed: int, d: Diagnosis, n_candidates: int) -> dict:
-    """One no-effect record's first-step statistics, from an engine run with an infinite threshold:
-    the best family by held-out improvement, and the best of those that pass the other tests (fractions)."""
+    """One no-effect record's first-step statistics, from an engine run with infinite thresholds:
+    the best family by held-out improvement, the best of those that pass the other tests, and the best of
+    those the held-out-alone test's raw test lets through (fractions)."""
     ranked = d.ranking[:n_candidates]
     best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
-    gated = [r for r in ranked if would_pass_other_tests(r)]
-    best_gated = max(gated, key=lambda r: r["heldout_improvement_pct"]) if gated else None
-    return {"seed": seed, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100,
-            "best_gated_family": best_gated["key"] if best_gated else None,
-            "best_gated_improvement": best_gated["heldout_improvement_pct"] / 100 if best_gated else 0.0}
+    out = {"seed": seed, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100}
+    for tag, test in (("gated", would_pass_other_tests), ("alone", would_pass_alone)):
+        kept = [r for r in ranked if test(r)]
+        top = max(kept, key=lambda r: r["heldout_improvement_pct"]) if kept else None
+        out[f"best_{tag}_family"] = top["key"] if top else None
+        out[f"best_{tag}_improvement"] = top["heldout_improvement_pct"] / 100 if top else 0.0
+    return out
 
 
 def gated_threshold(rows: Sequence[dict], floor: float, margin: float) -> float:
     """``margin`` x the largest improvement a family that passed the other tests bought, and at least ``floor``."""
     return max(floor, margin * max((r["best_gated_improvement"] for r in rows), default=0.0))
+
+
+def alone_threshold(rows: Sequence[dict], floor: float, margin: float) -> float:
+    """The held-out-alone threshold (``engine.passes_alone``): ``margin`` x the largest improvement a family the
+    raw test let through bought, whatever its BIC, and never below the gated threshold."""
+    return max(gated_threshold(rows, floor, margin),
+               margin * max((r["best_alone_improvement"] for r in rows), default=0.0))
+
+
+def alone_summary(rows: Sequence[dict], floor: float, margin: float) -> str:
+    """The held-out-alone threshold's sentence for a calibration's ``how``."""
+    best = max(rows, key=lambda r: r["best_alone_improvement"])
+    return (f"Without the BIC: the largest held-out improvement a family the raw test let through bought was "
+            f"{100 * best['best_alone_improvement']:.2f} % ({best['best_alone_family']}, seed {best['seed']}); "
+            f"held-out-alone threshold = max(the first, {margin:g} x that) = "
+            f"{100 * alone_threshold(rows, floor, margin):.2f} %.")
 
 
 def null_summary(rows: Sequence[dict], floor: float, margin: float) -> str:

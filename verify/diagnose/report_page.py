@@ -117,6 +117,17 @@ def _evidence(r: dict) -> str:
     return f" ({ev['verdict']} by {ev.get('what', 'independent evidence')}{share}{waived})"
 
 
+def _pct(fraction: float | None) -> str:
+    """A threshold as a percentage; an infinite one (JSON null) shuts its test."""
+    return "infinity (shut)" if fraction is None or not np.isfinite(fraction) else f"{100 * fraction:.1f} %"
+
+
+def _alone(r: dict) -> str:
+    """Why a significant row the BIC does not support was named (empty otherwise)."""
+    return (f" (named on the held-out test alone: the training's BIC, {r['delta_bic']:+.1f}, does not support it)"
+            if r.get("named_on_heldout_alone") else "")
+
+
 def fragment(diag: Diagnosis, figure_html: str) -> str:
     """The diagnosis as an HTML fragment around an already-rendered figure tag."""
     d = diag.to_json()
@@ -137,10 +148,13 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
     parts.append(f"<p>Naming threshold: held-out improvement of the beat-averaged residual"
                  + (" (profiled: only the structure no small change of the calibrated parameters explains)"
                     if profiled else "")
-                 + f" above {100 * thr['heldout_improvement']:.1f} %, a lower BIC and a lower raw held-out error "
+                 + f" above {_pct(thr['heldout_improvement'])}, a lower BIC and a lower raw held-out error "
                  "(where the nominal has independent evidence on a hypothesis: none it contradicts is named, and one "
-                 "it supports needs no lower raw error). "
-                 f"{html.escape(thr.get('how', ''))}</p>")
+                 "it supports needs no lower raw error)"
+                 + (f"; or, whatever the BIC, a held-out improvement above {_pct(thr['heldout_improvement_alone'])} "
+                    "and a raw held-out error not worse" if thr.get("heldout_improvement_alone") is not None
+                    and np.isfinite(thr["heldout_improvement_alone"]) else "")
+                 + f". {html.escape(thr.get('how', ''))}</p>")
     rows = []
     for c in ch:
         u = d["fit"]["units"][c]
@@ -180,7 +194,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
             row.append(f"{r['heldout_improvement_unprofiled_pct']:.2f} %")
         raw_se = f" +- {r['heldout_improvement_raw_se_pct']:.2f}" if r.get("heldout_improvement_raw_se_pct") else ""
         rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f}{raw_se} %", r["delta_aic"], r["delta_bic"],
-                           ("yes" if r["significant"] else "no") + _evidence(r), pv + ties(r)])
+                           ("yes" if r["significant"] else "no") + _evidence(r) + _alone(r), pv + ties(r)])
     head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
     head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(

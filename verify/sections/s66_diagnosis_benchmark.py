@@ -16,8 +16,21 @@ from pathlib import Path
 ORDER = 66
 TITLE = "Diagnosis: the chamber benchmark (committed run)"
 RESULTS = Path(__file__).resolve().parents[2] / "data" / "benchmarks"
-# the committed runs before session 16, with the beats around a set-point change left out (same recordings)
-EARLIER = {"benchmark": "chamber_skip_setpoint.jsonl", "replicate": "chamber_replicate_skip_setpoint.jsonl"}
+# The committed runs kept from before each change of the diagnosis, oldest first, on the same recordings (the
+# synth did not change): each is paired with the run after it, the last with the committed one.
+HISTORY = (
+    {"title": "The beats around a set-point change", "labels": ("left_out", "used"),
+     "words": "are replayed and used since session 16; before, they were left out. The same recordings, with "
+              "them left out -> used",
+     "runs": {"benchmark": "chamber_skip_setpoint.jsonl", "replicate": "chamber_replicate_skip_setpoint.jsonl"}},
+    {"title": "The held-out test alone", "labels": ("bic_required", "alone"),
+     "words": "names a family since session 17 when its held-out improvement clears a second threshold calibrated "
+              "on the no-effect records, whatever the training's BIC; before, a lower BIC was always asked. The same "
+              "recordings, the BIC always asked -> the held-out test alone allowed",
+     "runs": {"benchmark": "chamber_bic_required.jsonl", "replicate": "chamber_replicate_bic_required.jsonl"}},
+)
+# the pump experiment (session 15) was run against the oldest kept runs
+EARLIER = HISTORY[0]["runs"]
 GOALS = {"chamber_family_accuracy": 0.90, "chamber_none_accuracy": 0.90, "chamber_param_within_20pct": 0.80}
 
 
@@ -106,7 +119,7 @@ def build(ctx) -> str:
     rep_log = RESULTS / "chamber_replicate.jsonl"
     rep_rows = read_log(rep_log) if rep_log.exists() else []  # read once: two paragraphs use it
     return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows, rep_rows)
-            + _setpoint_beats(rows, rep_rows) + _pump_experiment(rows) + fig)
+            + _history(rows, rep_rows) + _pump_experiment(rows) + fig)
 
 
 def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
@@ -176,34 +189,38 @@ def _pump_experiment(bench_rows: list[dict]) -> str:
             f"{html.escape('; '.join(parts))}. {html.escape(meta.get('note', ''))}</p>")
 
 
-def _setpoint_beats(bench_rows: list[dict], rep_rows: list[dict]) -> str:
-    """The committed runs (benchmark and replicate) against the same cases with the beats around a set-point
-    change left out (the runs before session 16, kept as EARLIER): what using those beats changed."""
+def _history(bench_rows: list[dict], rep_rows: list[dict]) -> str:
+    """What each change of the diagnosis in HISTORY changed: its kept earlier runs (benchmark and replicate)
+    against the run after it on the same cases (the next kept one, or the committed ``bench_rows``, ``rep_rows``);
+    a paragraph per change whose earlier runs are kept."""
     from verify.benchmarks.chamber_pump_input import paired
     from verify.benchmarks.diagnose_chamber import read_log
 
-    now = {"benchmark": bench_rows, "replicate": rep_rows}
-    parts = []
-    for name, f in EARLIER.items():
-        if not (RESULTS / f).exists() or not now[name]:
-            continue
-        p = paired(read_log(RESULTS / f), now[name], ("left_out", "used"))
-        if not p["cases"]:
-            continue
-        fig = {k: {m: _fmt(p[m][k]) for m in ("left_out", "used")}
-               for k in ("chamber_family_accuracy", "chamber_none_accuracy", "chamber_param_within_20pct")}
-        changed = ", ".join(f"{c['effect']} {c['seed']} {c['left_out']} -> {c['used']}" for c in p["changed"]) or "none"
-        parts.append(f"{name} ({p['cases']} cases): right family named first "
-                     f"{fig['chamber_family_accuracy']['left_out']} -> {fig['chamber_family_accuracy']['used']}, "
-                     f"no effect answered none {fig['chamber_none_accuracy']['left_out']} -> "
-                     f"{fig['chamber_none_accuracy']['used']}, parameters within 20 % "
-                     f"{fig['chamber_param_within_20pct']['left_out']} -> {fig['chamber_param_within_20pct']['used']}"
-                     f"; first names changed: {changed}")
-    if not parts:
-        return ""
-    return ("<p><strong>The beats around a set-point change</strong> are replayed and used since session 16; before, "
-            "they were left out. The same recordings, with them left out -> used: "
-            f"{html.escape('; '.join(parts))}.</p>")
+    committed = {"benchmark": bench_rows, "replicate": rep_rows}
+    out = []
+    for i, change in enumerate(HISTORY):
+        later = HISTORY[i + 1]["runs"] if i + 1 < len(HISTORY) else None
+        parts = []
+        for name, f in change["runs"].items():
+            after = committed[name]
+            if later is not None:
+                after = read_log(RESULTS / later[name]) if (RESULTS / later[name]).exists() else []
+            if not (RESULTS / f).exists() or not after:
+                continue
+            a, b = change["labels"]
+            p = paired(read_log(RESULTS / f), after, (a, b))
+            if not p["cases"]:
+                continue
+            fig = {k: f"{_fmt(p[a][k])} -> {_fmt(p[b][k])}"
+                   for k in ("chamber_family_accuracy", "chamber_none_accuracy", "chamber_param_within_20pct")}
+            changed = ", ".join(f"{c['effect']} {c['seed']} {c[a]} -> {c[b]}" for c in p["changed"]) or "none"
+            parts.append(f"{name} ({p['cases']} cases): right family named first {fig['chamber_family_accuracy']}, "
+                         f"no effect answered none {fig['chamber_none_accuracy']}, parameters within 20 % "
+                         f"{fig['chamber_param_within_20pct']}; first names changed: {changed}")
+        if parts:
+            out.append(f"<p><strong>{html.escape(change['title'])}</strong> {html.escape(change['words'])}: "
+                       f"{html.escape('; '.join(parts))}.</p>")
+    return "".join(out)
 
 
 def _fmt(x: float | None) -> str:
