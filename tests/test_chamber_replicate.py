@@ -26,6 +26,17 @@ def test_the_replicate_covers_every_family_on_seeds_no_other_run_uses():
               | set(range(CAL_SEED0, CAL_SEED0 + 100))
               | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)})
     assert not seeds & others
+    # the second replicate: its own seeds, apart from the first's and from every other run's
+    second = {s for _, s in rep.replicate_cases(2, 5, rep.SECOND_SEED0)}
+    assert len(second) == 35 and not second & (others | {s for _, s in rep.replicate_cases(2, 5)})
+    assert others <= rep.seeds_in_use(rep.SECOND_SEED0) and not second & rep.seeds_in_use(rep.SECOND_SEED0)
+
+
+def test_an_origin_whose_seeds_another_run_uses_is_refused(tmp_path, capsys):
+    """--seed0 at the benchmark's origin (100) would diagnose the benchmark's own recordings again."""
+    assert rep.main([str(tmp_path / "r.jsonl"), "--seed0", "100"]) == 2
+    assert "--seed0 100: seeds another run uses, first 100" in capsys.readouterr().err
+    assert not (tmp_path / "r.jsonl").exists()
 
 
 def test_a_run_logs_every_case_and_a_second_run_resumes_it(tmp_path, monkeypatch, capsys):

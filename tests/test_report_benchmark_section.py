@@ -68,6 +68,17 @@ def test_section_scores_a_committed_replicate_beside_the_benchmark(tmp_path, mon
     assert "Missed: orifice_law 30100 as none." in html
     # pooled: 2 of 3 effect cases (air_leak twice, orifice_law missed), 2 of 2 without an effect
     assert "Pooled with the benchmark: 2/3 (95 % interval 0.21-0.94) and 2/2 (95 % interval 0.34-1.00)." in html
+    # a second replicate: its own paragraph, and the pooled figure moves to it, over all three samples
+    (tmp_path / "chamber_replicate2.json").write_text(json.dumps({"setup": "second setup", "commit": "c2",
+                                                                 "date": "d", "machine": "m"}))
+    two = [bench_row("supply_droop", 40000), bench_row("none", 41500, "orifice_law")]
+    (tmp_path / "chamber_replicate2.jsonl").write_text("".join(json.dumps(r) + "\n" for r in two))
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "Second replicate on fresh seeds" in html and "second setup" in html
+    assert "named first in 1/1 (95 % interval 0.21-1.00), recordings without an effect answered <code>none</code> " \
+           "in 0/1 (95 % interval 0.00-0.79). Missed: none." in html
+    assert html.count("Pooled with") == 1
+    assert "Pooled with the benchmark and the other replicate: 3/4 (95 % interval 0.30-0.95) and 2/3" in html
 
 
 def test_section_pairs_the_pump_experiment_with_the_committed_rows(tmp_path, monkeypatch):

@@ -8,7 +8,8 @@ from REPLICATE_SEED0, whose seeds no benchmark, calibration or experiment uses; 
 ``diagnose_chamber.run_logged`` (each row appended to OUT as it finishes; a run given an existing OUT resumes
 it) and prints ``diagnose_chamber.score`` with its 95 % intervals.
 
-``python -m verify.benchmarks.chamber_replicate OUT [--per-family 1] [--none 5] [--duration 60] [--workers 2]``
+``python -m verify.benchmarks.chamber_replicate OUT [--per-family 1] [--none 5] [--duration 60] [--workers 2]
+[--seed0 30000]``; ``--seed0 40000`` (SECOND_SEED0) draws the second replicate, ``data/benchmarks/chamber_replicate2.jsonl``.
 
 Never: tune on it. Once committed (``data/benchmarks/chamber_replicate.jsonl``) it is a second benchmark of
 the engine it was run on, scored beside the first in the report, not a training set.
@@ -26,11 +27,31 @@ COMMITTED = ROOT / "data" / "benchmarks" / "chamber_replicate.jsonl"
 REPLICATE_SEED0 = 30000
 
 
-def replicate_cases(per_family: int = 1, n_none: int = 5) -> list[tuple[str, int]]:
-    """(effect, seed) of the replicate's cases: the benchmark's design from REPLICATE_SEED0."""
+# a second replicate, drawn when the first had been read case by case (session 17): its own origin
+SECOND_SEED0 = 40000
+
+
+def replicate_cases(per_family: int = 1, n_none: int = 5, seed0: int = REPLICATE_SEED0) -> list[tuple[str, int]]:
+    """(effect, seed) of the replicate's cases: the benchmark's design from ``seed0``."""
     from verify.benchmarks.diagnose_chamber import benchmark_cases
 
-    return benchmark_cases(per_family, n_none, REPLICATE_SEED0)
+    return benchmark_cases(per_family, n_none, seed0)
+
+
+def seeds_in_use(seed0: int) -> set[int]:
+    """The seeds of every other run (the benchmark, the chamber threshold's calibration, chamber_tie_rules'
+    fresh cases, and the replicates of the other origins at their largest committed design): a replicate from
+    ``seed0`` must use none of them."""
+    from verify.benchmarks.chamber_tie_rules import FRESH_SEED0, TIE_FAMILIES
+    from verify.benchmarks.diagnose_chamber import benchmark_cases
+    from verify.diagnose.calibrate_chamber import SEED0 as CAL_SEED0
+
+    used = ({s for _, s in benchmark_cases(5, 10)} | set(range(CAL_SEED0, CAL_SEED0 + 100))
+            | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)})
+    for other in (REPLICATE_SEED0, SECOND_SEED0):
+        if other != seed0:
+            used |= {s for _, s in replicate_cases(2, 5, other)}
+    return used
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -46,13 +67,21 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--none", type=int, default=5)
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed0", type=int, default=REPLICATE_SEED0,
+                    help=f"the seed origin ({REPLICATE_SEED0}: the committed replicate; {SECOND_SEED0}: the second)")
     a = ap.parse_args(argv)
     for name, v, least in (("--per-family", a.per_family, 1), ("--none", a.none, 0), ("--workers", a.workers, 1)):
         if v < least:
             print(f"error: {name} must be at least {least}, got {v}", file=sys.stderr)
             return 2
+    cases = replicate_cases(a.per_family, a.none, a.seed0)
+    clash = sorted({s for _, s in cases} & seeds_in_use(a.seed0))
+    if clash:
+        print(f"error: --seed0 {a.seed0}: seeds another run uses, first {clash[0]} ({len(clash)} in all)",
+              file=sys.stderr)
+        return 2
     try:
-        rows, resumed = run_logged(replicate_cases(a.per_family, a.none), a.duration, a.out, a.workers)
+        rows, resumed = run_logged(cases, a.duration, a.out, a.workers)
     except (KitError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

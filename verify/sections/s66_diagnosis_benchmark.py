@@ -122,15 +122,16 @@ def build(ctx) -> str:
             + _history(rows, rep_rows) + _pump_experiment(rows) + fig)
 
 
-def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
-    """The independent replicate on fresh seeds (``verify.benchmarks.chamber_replicate``; ``rows``, its committed
-    log), where one is committed, and the two pooled (``bench_rows``: the benchmark's)."""
-    from verify.benchmarks.diagnose_chamber import wilson_ci95
+# the committed replicates on fresh seeds (verify.benchmarks.chamber_replicate), each with its heading
+REPLICATES = (("chamber_replicate", "Replicate on fresh seeds"),
+              ("chamber_replicate2", "Second replicate on fresh seeds (seeds 40000+, drawn in session 17)"))
 
-    meta_path = RESULTS / "chamber_replicate.json"
-    if not rows or not meta_path.exists():
-        return ""
-    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+
+def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
+    """The independent replicates on fresh seeds (``verify.benchmarks.chamber_replicate``; ``rows``, the first's
+    committed log; a second is read from REPLICATES), where committed, and all pooled with the benchmark
+    (``bench_rows``)."""
+    from verify.benchmarks.diagnose_chamber import read_log, wilson_ci95
 
     def frac(rs: list[dict], none: bool) -> str:
         """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
@@ -139,15 +140,29 @@ def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
         ci = wilson_ci95(k, len(sel))
         return f"{k}/{len(sel)}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
 
-    missed = ", ".join(f"{r['effect']} {r['seed']} as {r['named']}" for r in rows
-                       if r["effect"] != "none" and not r["correct"]) or "none"
-    pooled = bench_rows + rows
-    return (f"<p><strong>Replicate on fresh seeds</strong> ({html.escape(meta['setup'])}; run on commit "
-            f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}): the right family named first in "
-            f"{frac(rows, False)}, recordings without an effect answered <code>none</code> in "
-            f"{frac(rows, True)}. Missed: {html.escape(missed)}. Pooled with the benchmark: "
-            f"{frac(pooled, False)} and {frac(pooled, True)}. "
-            f"{html.escape(meta.get('note', ''))}</p>")
+    shown = []
+    for i, (stem, heading) in enumerate(REPLICATES):
+        meta_path = RESULTS / f"{stem}.json"
+        rs = rows if i == 0 else (read_log(RESULTS / f"{stem}.jsonl") if (RESULTS / f"{stem}.jsonl").exists() else [])
+        if rs and meta_path.exists():
+            shown.append((heading, json.loads(meta_path.read_text(encoding="utf-8")), rs))
+    if not shown:
+        return ""
+    out = []
+    for n, (heading, meta, rs) in enumerate(shown):
+        missed = ", ".join(f"{r['effect']} {r['seed']} as {r['named']}" for r in rs
+                           if r["effect"] != "none" and not r["correct"]) or "none"
+        pooled = ""
+        if n == len(shown) - 1:
+            every = bench_rows + [r for _h, _m, x in shown for r in x]
+            pooled = (f" Pooled with the benchmark{' and the other replicate' if len(shown) > 1 else ''}: "
+                      f"{frac(every, False)} and {frac(every, True)}.")
+        out.append(f"<p><strong>{html.escape(heading)}</strong> ({html.escape(meta['setup'])}; run on commit "
+                   f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}): the right family named first in "
+                   f"{frac(rs, False)}, recordings without an effect answered <code>none</code> in "
+                   f"{frac(rs, True)}. Missed: {html.escape(missed)}.{pooled} "
+                   f"{html.escape(meta.get('note', ''))}</p>")
+    return "".join(out)
 
 
 def _pump_experiment(bench_rows: list[dict]) -> str:
