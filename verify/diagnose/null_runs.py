@@ -5,7 +5,9 @@ threshold on.
 CHOICE: the threshold is set on the candidates the other tests would let through (a lower BIC and a raw
 held-out error not worse beyond its standard error, the side evidence included): it is the last test between
 them and a name, so it must stop what they let through on records without an effect, not what they already
-stop. The largest improvement of any family is kept beside it, for the record.
+stop. The largest improvement of any family is kept beside it, for the record. The held-out-alone threshold
+(``engine.passes_alone``; the chamber's calibration only) is set the same way on what its own raw test lets
+through, whatever the BIC (``alone_threshold``).
 Never: run at diagnosis time.
 """
 
