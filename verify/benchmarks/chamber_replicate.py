@@ -9,7 +9,8 @@ from REPLICATE_SEED0, whose seeds no benchmark, calibration or experiment uses; 
 it) and prints ``diagnose_chamber.score`` with its 95 % intervals.
 
 ``python -m verify.benchmarks.chamber_replicate OUT [--per-family 1] [--none 5] [--duration 60] [--workers 2]
-[--seed0 30000]``; ``--seed0 40000`` (SECOND_SEED0) draws the second replicate, ``data/benchmarks/chamber_replicate2.jsonl``.
+[--seed0 30000]``; ``--seed0 40000`` (SECOND_SEED0) draws the second replicate
+(``data/benchmarks/chamber_replicate2.jsonl``).
 
 Never: tune on it. Once committed (``data/benchmarks/chamber_replicate.jsonl``) it is a second benchmark of
 the engine it was run on, scored beside the first in the report, not a training set.

@@ -29,7 +29,8 @@ from verify.diagnose.nominal.chamber import Chamber
 from verify.diagnose.null_runs import alone_summary, alone_threshold, gated_threshold, null_row, null_summary
 from verify.synth import synthesize
 
-MARGIN = 1.25      # CHOICE: threshold = 1.25 x the largest gated null improvement (and at least 5 %)
+MARGIN = 1.25      # CHOICE: threshold = 1.25 x the largest gated null improvement (and at least 5 %); the
+                   # held-out-alone threshold the same margin over the largest the raw test let through (session 17)
 FLOOR = 0.05
 CHI2_MARGIN = 2.0
 SEED0 = 5000
@@ -66,11 +67,13 @@ def main(argv: list[str] | None = None) -> int:
            f"{SEED0}-{SEED0 + args.n - 1}: random set points, pump and orifice, (estimate) parameters perturbed, "
            f"sensor noise and DAQ, RK4 x4 per tick); every chamber family fitted on the training beats, held-out "
            f"improvements profiled over the calibration's parameters within the training's uncertainty. "
-           f"{null_summary(rows, FLOOR, MARGIN)} {alone_summary(rows, FLOOR, MARGIN)} Unexplained: the final model's held-out chi2 per phase bin, "
+           f"{null_summary(rows, FLOOR, MARGIN)} {alone_summary(rows, FLOOR, MARGIN)} "
+           f"Unexplained: the final model's held-out chi2 per phase bin, "
            f"profiled, reached {chi2.max():.2f} (unprofiled nominal: {max(r['chi2_nominal'] for r in rows):.2f}); "
            f"threshold {CHI2_MARGIN} x.")
     out = {"nominal": "chamber", "heldout_improvement": thr,
-           "heldout_improvement_alone": alone_threshold(rows, FLOOR, MARGIN), "unexplained_chi2": CHI2_MARGIN * float(chi2.max()),
+           "heldout_improvement_alone": alone_threshold(rows, FLOOR, MARGIN),
+           "unexplained_chi2": CHI2_MARGIN * float(chi2.max()),
            "how": how, "null_runs": rows, "seconds": round(time.time() - t0, 1)}
     write_json(THRESHOLD_DIR / "chamber.json", out)
     print(how)
