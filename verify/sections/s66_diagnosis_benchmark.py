@@ -9,9 +9,11 @@ result the rows do not give.
 
 from __future__ import annotations
 
+import functools
 import html
 import json
 from pathlib import Path
+from typing import Callable
 
 ORDER = 66
 TITLE = "Diagnosis: the chamber benchmark (committed run)"
@@ -54,13 +56,14 @@ def _curve_figure(curves: dict):
 
 
 def build(ctx) -> str:
-    from verify.benchmarks.diagnose_chamber import read_log, score
+    from verify.benchmarks.diagnose_chamber import score
     from verify.report import table_html
 
     log, meta_path = RESULTS / "chamber.jsonl", RESULTS / "chamber.json"
     if not log.exists() or not meta_path.exists():
         return f"<p class='fail'>No committed benchmark run in {html.escape(str(RESULTS))}; nothing to show.</p>"
-    rows = read_log(log)
+    logs = _committed_logs()
+    rows = logs("chamber.jsonl")
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
     s = score(rows)
     summary = []
@@ -116,10 +119,20 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    rep_log = RESULTS / "chamber_replicate.jsonl"
-    rep_rows = read_log(rep_log) if rep_log.exists() else []  # read once: two paragraphs use it
-    return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(rows, rep_rows)
-            + _history(rows, rep_rows) + _pump_experiment(rows) + fig)
+    return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(logs)
+            + _history(logs) + _pump_experiment(logs) + fig)
+
+
+def _committed_logs() -> Callable[[str], list[dict]]:
+    """A reader of the committed case logs in RESULTS by file name, each read once however many paragraphs pair
+    it ([] for one not committed)."""
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    @functools.lru_cache(maxsize=None)
+    def logs(name: str) -> list[dict]:
+        return read_log(RESULTS / name) if (RESULTS / name).exists() else []
+
+    return logs
 
 
 # the committed replicates on fresh seeds (verify.benchmarks.chamber_replicate), each with its heading
@@ -127,11 +140,10 @@ REPLICATES = (("chamber_replicate", "Replicate on fresh seeds"),
               ("chamber_replicate2", "Second replicate on fresh seeds (seeds 40000+, drawn in session 17)"))
 
 
-def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
-    """The independent replicates on fresh seeds (``verify.benchmarks.chamber_replicate``; ``rows``, the first's
-    committed log; a second is read from REPLICATES), where committed, and all pooled with the benchmark
-    (``bench_rows``)."""
-    from verify.benchmarks.diagnose_chamber import read_log, wilson_ci95
+def _replicate(logs: Callable[[str], list[dict]]) -> str:
+    """The independent replicates on fresh seeds (``verify.benchmarks.chamber_replicate``, REPLICATES), where
+    committed, and all pooled with the benchmark (``logs``: ``_committed_logs``)."""
+    from verify.benchmarks.diagnose_chamber import wilson_ci95
 
     def frac(rs: list[dict], none: bool) -> str:
         """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
@@ -141,9 +153,9 @@ def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
         return f"{k}/{len(sel)}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
 
     shown = []
-    for i, (stem, heading) in enumerate(REPLICATES):
+    for stem, heading in REPLICATES:
         meta_path = RESULTS / f"{stem}.json"
-        rs = rows if i == 0 else (read_log(RESULTS / f"{stem}.jsonl") if (RESULTS / f"{stem}.jsonl").exists() else [])
+        rs = logs(f"{stem}.jsonl")
         if rs and meta_path.exists():
             shown.append((heading, json.loads(meta_path.read_text(encoding="utf-8")), rs))
     if not shown:
@@ -154,7 +166,7 @@ def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
                            if r["effect"] != "none" and not r["correct"]) or "none"
         pooled = ""
         if n == len(shown) - 1:
-            every = bench_rows + [r for _h, _m, x in shown for r in x]
+            every = logs("chamber.jsonl") + [r for _h, _m, x in shown for r in x]
             pooled = (f" Pooled with the benchmark{' and the other replicate' if len(shown) > 1 else ''}: "
                       f"{frac(every, False)} and {frac(every, True)}.")
         out.append(f"<p><strong>{html.escape(heading)}</strong> ({html.escape(meta['setup'])}; run on commit "
@@ -165,23 +177,21 @@ def _replicate(bench_rows: list[dict], rows: list[dict]) -> str:
     return "".join(out)
 
 
-def _pump_experiment(bench_rows: list[dict]) -> str:
+def _pump_experiment(logs: Callable[[str], list[dict]]) -> str:
     """The fitted-pump-flow experiment (``verify.benchmarks.chamber_pump_input``), where its rows are committed:
     per sample, the rows it was run against (EARLIER where kept, else the committed ones) against the experiment's
     on the same cases, and the first names it changed."""
     from verify.benchmarks.chamber_pump_input import paired
-    from verify.benchmarks.diagnose_chamber import read_log
 
     log, meta_path = RESULTS / "chamber_pump_input.jsonl", RESULTS / "chamber_pump_input.json"
     if not log.exists() or not meta_path.exists():
         return ""
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
-    rows = read_log(log)
+    rows = logs(log.name)
     # the experiment was paired with the rows of its day: the earlier runs where they are kept (EARLIER)
     earlier = {k: RESULTS / f for k, f in EARLIER.items()}
-    rep = earlier["replicate"] if earlier["replicate"].exists() else RESULTS / "chamber_replicate.jsonl"
-    samples = {"replicate": read_log(rep) if rep.exists() else [],
-               "benchmark": read_log(earlier["benchmark"]) if earlier["benchmark"].exists() else bench_rows}
+    current = {"benchmark": "chamber.jsonl", "replicate": "chamber_replicate.jsonl"}
+    samples = {k: logs(earlier[k].name if earlier[k].exists() else current[k]) for k in ("replicate", "benchmark")}
     parts = []
     for name, committed in samples.items():
         p = paired(committed, rows)
@@ -204,26 +214,23 @@ def _pump_experiment(bench_rows: list[dict]) -> str:
             f"{html.escape('; '.join(parts))}. {html.escape(meta.get('note', ''))}</p>")
 
 
-def _history(bench_rows: list[dict], rep_rows: list[dict]) -> str:
+def _history(logs: Callable[[str], list[dict]]) -> str:
     """What each change of the diagnosis in HISTORY changed: its kept earlier runs (benchmark and replicate)
-    against the run after it on the same cases (the next kept one, or the committed ``bench_rows``, ``rep_rows``);
-    a paragraph per change whose earlier runs are kept."""
+    against the run after it on the same cases (the next kept one, or the committed one); a paragraph per change
+    whose earlier runs are kept (``logs``: ``_committed_logs``)."""
     from verify.benchmarks.chamber_pump_input import paired
-    from verify.benchmarks.diagnose_chamber import read_log
 
-    committed = {"benchmark": bench_rows, "replicate": rep_rows}
+    committed = {"benchmark": "chamber.jsonl", "replicate": "chamber_replicate.jsonl"}
     out = []
     for i, change in enumerate(HISTORY):
-        later = HISTORY[i + 1]["runs"] if i + 1 < len(HISTORY) else None
+        later = HISTORY[i + 1]["runs"] if i + 1 < len(HISTORY) else committed
         parts = []
         for name, f in change["runs"].items():
-            after = committed[name]
-            if later is not None:
-                after = read_log(RESULTS / later[name]) if (RESULTS / later[name]).exists() else []
-            if not (RESULTS / f).exists() or not after:
+            before, after = logs(f), logs(later[name])
+            if not before or not after:
                 continue
             a, b = change["labels"]
-            p = paired(read_log(RESULTS / f), after, (a, b))
+            p = paired(before, after, (a, b))
             if not p["cases"]:
                 continue
             fig = {k: f"{_fmt(p[a][k])} -> {_fmt(p[b][k])}"
