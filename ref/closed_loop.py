@@ -297,6 +297,7 @@ class LoopResult:
     seed: int
     sidecar_extra: dict = field(default_factory=dict)
     skew_s: tuple = (0.0, 0.0, 0.0)  # channel_skew of p_fluid, p_air, w (their samples are this much late)
+    captured: np.ndarray = field(default_factory=lambda: np.zeros((0, NX)))  # states at ``capture_ticks``
     _cache: dict = field(default_factory=dict, repr=False)
 
     @property
@@ -415,7 +416,7 @@ def run_closed_loop(duration_s: float, events: Sequence[tuple] = (), *, bench: B
                     controller="float", initial_curve: tuple[float, float] = (0.8, 100.0), enabled: bool = True,
                     x0: np.ndarray | None = None, settle_s: float = 0.0, logger_phase_s: float = 0.37e-3,
                     n_sub: int = DEFAULT_N_SUB, aug: np.ndarray | None = None, noise: bool = True,
-                    tables: np.ndarray | None = None) -> LoopResult:
+                    tables: np.ndarray | None = None, capture_ticks: Sequence[int] = ()) -> LoopResult:
     """Run plant + controller for ``settle_s`` (not recorded) then ``duration_s`` (recorded).
 
     ``events``: tuples ``(t_s, kind, a, b, c)`` with ``t_s`` from the start of the recording
@@ -423,6 +424,9 @@ def run_closed_loop(duration_s: float, events: Sequence[tuple] = (), *, bench: B
     state at the start. ``x0``: initial plant state (default ``settled_state`` of the
     initial curve). ``tables``: dense V(P) rows for ``CMD_SET_TABLE`` (float controller); an
     event ``(t_s, CMD_SET_TABLE, curve)`` with a curve object (``.v_set_mL``) adds its own row.
+    ``capture_ticks``: recorded ticks (0 = the first) at whose start the plant state is kept
+    (``LoopResult.captured``, one row each, in the order given): the kernel is run in pieces
+    between them, its state carried in place.
     """
     if duration_s <= 0 or settle_s < 0:
         raise ValueError("duration_s must be > 0 and settle_s >= 0")
@@ -454,18 +458,28 @@ def run_closed_loop(duration_s: float, events: Sequence[tuple] = (), *, bench: B
     tick_out = np.zeros((n_ticks, N_TICK_COLS))
     tick_adc = np.zeros((n_ticks, 3), dtype=np.int64)
     host = np.array([initial_curve[0], initial_curve[1], 1.0 if enabled else 0.0])
-    args = (plug.ist, plug.fst, plug.tables, prm, aug, x, 0, n_ticks, n_sub, ev, np.zeros(1, dtype=np.int64),
-            sn.grid, NOISE_GRID_HZ, host, log_t_run, np.zeros(1, dtype=np.int64), log_out, tick_out, tick_adc)
-    if plug.tick is fc.tick and plug.event is fc.event:
-        _loop_kernel_float(*args)
-    else:
-        _loop_kernel(plug.tick, plug.event, *args)
+    ev_pos, log_pos = np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    cuts = sorted({n_settle + int(k) for k in capture_ticks})
+    if cuts and not (n_settle <= cuts[0] and cuts[-1] < n_ticks):
+        raise ValueError(f"capture_ticks must lie in 0..{n_rec - 1}, got {min(capture_ticks)}..{max(capture_ticks)}")
+    kept = {}
+    for a, b in zip([0] + cuts, cuts + [n_ticks]):
+        if b > a:
+            args = (plug.ist, plug.fst, plug.tables, prm, aug, x, a, b - a, n_sub, ev, ev_pos, sn.grid,
+                    NOISE_GRID_HZ, host, log_t_run, log_pos, log_out, tick_out[a:b], tick_adc[a:b])
+            if plug.tick is fc.tick and plug.event is fc.event:
+                _loop_kernel_float(*args)
+            else:
+                _loop_kernel(plug.tick, plug.event, *args)
+        if b < n_ticks:
+            kept[b] = x.copy()
     if log_t_run is not log_t:
         log_out = _unskew(log_out, order, n_log, skew)
     return LoopResult(tick_out=tick_out[n_settle:], tick_adc=tick_adc[n_settle:], log_out=log_out, log_t=log_t,
                       noise=sn, x_final=x, t_start_s=t_start, bench=bench, seed=seed,
                       sidecar_extra={"logger_phase_s": logger_phase_s, "n_sub": n_sub, "settle_s": t_start},
-                      skew_s=skew)
+                      skew_s=skew,
+                      captured=np.array([kept[n_settle + int(k)] for k in capture_ticks]).reshape(-1, NX))
 
 
 class PlantSession:

@@ -149,3 +149,34 @@ def test_each_kept_change_is_paired_with_the_run_after_it(tmp_path, monkeypatch)
     assert ("benchmark (3 cases): right family named first 0.500 -&gt; 1.000, no effect answered none 1.000 -&gt; "
             "0.000") in html
     assert "first names changed: gas_polytropic 2 none -&gt; gas_polytropic, none 3 none -&gt; orifice_law." in html
+
+
+def test_section_pairs_the_beat_floor_experiment_with_each_committed_sample(tmp_path, monkeypatch):
+    bench = [bench_row("orifice_law", 1, "none", footprint_rel_noise_refit=0.2),
+             bench_row("series_resistance", 2, footprint_rel_noise_refit=0.3), bench_row("none", 3)]
+    rep = [bench_row("orifice_law", 30, "none", footprint_rel_noise_refit=0.25), bench_row("none", 31)]
+    _write(tmp_path / "chamber.jsonl", bench)
+    _write(tmp_path / "chamber_replicate.jsonl", rep)
+    (tmp_path / "chamber.json").write_text(json.dumps({"setup": "s", "commit": "c", "date": "d", "machine": "m"}))
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    assert "beat from its start" not in section.build(ReportContext(out_dir=tmp_path))  # nothing committed
+    exp = [bench_row("orifice_law", 1, footprint_rel_noise_refit=2.1, reused=False),
+           bench_row("series_resistance", 2, footprint_rel_noise_refit=0.5, reused=False),
+           dict(bench_row("none", 3), reused=True)]
+    exp_rep = [bench_row("orifice_law", 30, footprint_rel_noise_refit=1.3, reused=False),
+               dict(bench_row("none", 31), reused=True)]
+    _write(tmp_path / "chamber_beat_floor.jsonl", exp)
+    _write(tmp_path / "chamber_replicate_beat_floor.jsonl", exp_rep)
+    (tmp_path / "chamber_beat_floor.json").write_text(json.dumps({"setup": "bf setup", "commit": "bf-c",
+                                                                   "date": "d", "note": "bf note"}))
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "bf setup" in html and "bf-c" in html and "bf note" in html
+    assert ("benchmark (3 cases, 2 re-sized): right family named first 0.500 -&gt; 1.000, no effect answered none "
+            "1.000 -&gt; 1.000") in html and "first names changed: orifice_law 1 none -&gt; orifice_law;" in html
+    assert "replicate (2 cases, 1 re-sized): right family named first 0.000 -&gt; 1.000" in html
+    assert "second replicate (" not in html  # none committed here
+    # pooled over both samples: 1 of 3 effect cases right -> 3 of 3
+    assert "the right family named first: 1/3 (0.06-0.79) -&gt; 3/3 (0.44-1.00)." in html
+    # the re-sized records a closed-loop recalibration leaves above the noise, smallest first
+    assert ("Of the 3 re-sized records, 2 leave more than the noise after a closed-loop recalibration (the synth&#x27;s "
+            "refit, 1.30-2.10 x noise: orifice_law 30, orifice_law 1).") in html

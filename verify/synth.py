@@ -74,8 +74,15 @@ NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
 # REDRAW_FACTOR, the floor's own tolerance, enlarged until it is target / REDRAW_FACTOR) it named all five
 # orifice_law records, but the quadratic also takes out what the diagnosis does see: the smooth within-beat
 # shape of an instantaneous effect (R_s*Q_in, k3*w^3) or of a reading off by a gain, so it enlarged those
-# 1.2-7 x past the concealment the imprint sizing gives them (docs/synth.md). A faithful per-beat measure
-# replays the nominal plant from the true state at each beat start on the logged command: not built yet.
+# 1.2-7 x past the concealment the imprint sizing gives them (docs/synth.md).
+# The faithful per-beat measure (session 18, verify.synth_beat_replay): the nominal plant replayed beat by beat
+# from the true state at each beat start on the run's own command, through this module's integrator, the
+# (estimate) factors refitted. It keeps what a restart does not remove (R_s*Q_in, a gain); only a restart's
+# level and drift go. On the committed benchmark's records the orifice_law ones leave 0.02-0.06 x noise, every
+# other record 0.09 or more. CHOICE: an experiment, not the benchmark's sizing (``beat_floor=True``: the floor
+# held for it too). It names 3 of the 5 orifice_law records, but an orifice part large enough for a per-beat
+# prediction to see leaves 1.0-2.3 x noise after a closed-loop recalibration: no size of a laminar part is
+# both seen beat by beat and concealed in a closed-loop replay of the calibrated bench (docs/synth.md).
 FOOTPRINT_CHANNELS = NOISE_CHANNELS + ("u_valve_mV",)  # u: the diagnosis's input, so it is evidence too
 FOOTPRINT_STEP = 4  # every 4th logger sample (128 Hz): the refit directions are slower than 30 Hz
 FOOTPRINT_DF = 1e-4  # factor step of the refit's central-difference Jacobian
@@ -354,20 +361,27 @@ def _floor(fam: Family, slot: int, val: float, lo_val: pd.DataFrame, true_bench:
     """``val`` (its noiseless run's logger ``lo_val``) enlarged within the plausible range until its footprint
     (``Refit.footprints``: ``which`` 0 the closed-loop one, 1 the per-beat one) is ``goal`` x noise (+-10 %),
     if it is below ``accept`` x goal; the value, both its footprints and its run's logger. ``fps``: both
-    footprints of ``val`` if they are known already. The footprint grows faster than the slot value once the
-    refit's bounds bind, so the search is a power-law secant inside a bracket, not a one-sided secant."""
+    footprints of ``val`` if they are known already. The search is ``_enlarge``'s."""
     aug = np.zeros(N_AUG)
     last = {"lo": lo_val}
 
-    def fp_at(v: float) -> tuple[float, float]:
+    def fp_at(v: float) -> float:
         aug[slot] = v
         last["lo"] = _run(true_bench, op, duration_s, seed, aug, noise=False).logger
-        return refit.footprints(last["lo"])
+        last["fps"] = refit.footprints(last["lo"])
+        return last["fps"][which]
 
     fps = refit.footprints(lo_val) if fps is None else fps
     fp = fps[which]
     if fp >= accept * goal or fp <= 0 or not math.isfinite(fp):
         return val, fps, lo_val
+    return _enlarge(fam, val, fp, goal, fp_at), last["fps"], last["lo"]
+
+
+def _enlarge(fam: Family, val: float, fp: float, goal: float, fp_at) -> float:
+    """``val`` (footprint ``fp``) enlarged within the family's range until ``fp_at(value)`` is ``goal`` (+-10 %).
+    The footprint grows faster than the slot value once the refit's bounds bind, so the search is a power-law
+    secant inside a bracket, not a one-sided secant; the last value tried is returned."""
     lo, fp_lo, hi, fp_hi = abs(val), fp, None, None
     mag = abs(val)
     for _ in range(8):
@@ -376,20 +390,41 @@ def _floor(fam: Family, slot: int, val: float, lo_val: pd.DataFrame, true_bench:
         else:
             power = math.log(fp_hi / fp_lo) / math.log(hi / lo)
             mag = lo * (goal / fp_lo) ** (1.0 / max(power, 0.1))
-        fps = fp_at(mag * np.sign(val))
-        fp = fps[which]
+        fp = fp_at(mag * np.sign(val))
         if 0.9 * goal <= fp <= 1.1 * goal or (fp < goal and mag >= fam.hi):
             break
         if fp < goal:
             lo, fp_lo = mag, fp
         else:
             hi, fp_hi = mag, fp
-    return float(mag * np.sign(val)), fps, last["lo"]
+    return float(mag * np.sign(val))
+
+
+def _beat_floor(fam: Family, slot: int, val: float, bench: Bench, true_bench: Bench, op: dict, f: dict,
+                duration_s: float, seed: int, goal: float) -> tuple[float, float, bool]:
+    """``val`` enlarged within the plausible range until its faithful per-beat footprint
+    (``verify.synth_beat_replay``) is ``goal`` x noise (+-10 %), if it is below 0.9 x goal: the value, its
+    per-beat footprint and whether it was enlarged."""
+    from verify.synth_beat_replay import BeatReplay
+
+    aug = np.zeros(N_AUG)
+    last = {}
+
+    def fp_at(v: float) -> float:
+        aug[slot] = v
+        last["fp"] = BeatReplay(bench, true_bench, op, f, duration_s, seed, aug).footprint()["footprint"]
+        return last["fp"]
+
+    fp = fp_at(val)
+    if fp >= 0.9 * goal or fp <= 0 or not math.isfinite(fp):
+        return val, fp, False
+    new = _enlarge(fam, val, fp, goal, fp_at)
+    return new, last["fp"], True
 
 
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
                size_rel_noise: float | None = None, logger_input_noise: bool = True,
-               footprint_floor: bool = True, per_beat_floor: bool = False) -> Synth:
+               footprint_floor: bool = True, per_beat_floor: bool = False, beat_floor: bool = False) -> Synth:
     """One synthetic recording with ``effect`` (a FAMILIES name or 'none') planted, and its truth.
 
     ``size_rel_noise`` overrides the seeded concealed size (imprint rms / noise rms), e.g. for a
@@ -400,7 +435,9 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
     ``footprint_floor=False`` sizes by the imprint alone, as before session 6 (no enlargement of an
     effect the calibration absorbs): for measuring what a calibration absorbs. ``per_beat_floor=True``
     (an experiment, not the benchmark's sizing: see the per-beat CHOICE above) holds the floor for the
-    per-beat footprint too.
+    per-beat footprint too. ``beat_floor=True`` (an experiment too, session 18) holds it for the faithful
+    per-beat footprint (``verify.synth_beat_replay``: the nominal replayed beat by beat from the true start
+    states, refitted) and records that footprint (``footprint_beat_replay_rel_noise``).
     """
     check_effect(effect)
     if not (5.0 <= duration_s <= 3600.0):
@@ -429,7 +466,7 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
             ref = _run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger
             val, imp, lo = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise, ref)
             sized = target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR
-            fp, fp_beat, enlarged = None, None, False
+            fp, fp_beat, fp_replay, enlarged = None, None, None, False
             if sized and footprint_floor:
                 refit = Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
                 goal = target / REDRAW_FACTOR
@@ -441,12 +478,24 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
                     enlarged, val, imp = True, new, _imprint_of(lo, ref)
                 fp, fp_beat = fps
                 sized = (fp_beat if per_beat_floor else fp) >= goal * 0.9
+                if sized and beat_floor:
+                    new, fp_replay, more = _beat_floor(fam, slot, val, bench, true_bench, op, perturbed["factors"],
+                                                       duration_s, seed, goal)
+                    if more:  # the closed-loop figures of the enlarged effect, for the truth
+                        a_new = np.zeros(N_AUG)
+                        a_new[slot] = new
+                        lo = _run(true_bench, op, duration_s, seed, a_new, noise=False).logger
+                        enlarged, val, imp = True, new, _imprint_of(lo, ref)
+                        fp, fp_beat = refit.footprints(lo)
+                    sized = fp_replay >= goal * 0.9
             if sized:
                 break
         truth.update(operating=op, perturbed=perturbed, operating_redraws=redraw)
         if fp is not None:
             truth.update(footprint_rel_noise_refit=fp, footprint_beat_rel_noise_refit=fp_beat,
                          footprint_enlarged=enlarged)
+        if fp_replay is not None:
+            truth.update(footprint_beat_replay_rel_noise=fp_replay)
         aug[slot] = val
         params = {fam.param: float(val)}
         if effect == "sensor_gain_offset":

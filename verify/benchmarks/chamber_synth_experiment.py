@@ -27,7 +27,7 @@ from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[2]
 COMMITTED = ROOT / "data" / "benchmarks" / "chamber.jsonl"
-FIGURES = ("footprint_rel_noise_refit", "footprint_beat_rel_noise_refit")
+FIGURES = ("footprint_rel_noise_refit", "footprint_beat_rel_noise_refit", "footprint_beat_replay_rel_noise")
 
 
 def same_recording(truth: dict, row: dict) -> bool:
@@ -46,7 +46,7 @@ def experiment_case(row: dict, options: dict) -> dict:
 
     eff, seed = row["effect"], int(row["seed"])
     syn = synthesize(eff, seed, float(row["duration_s"]), **options)
-    figures = {k: syn.truth.get(k) for k in FIGURES}
+    figures = {k: syn.truth[k] for k in FIGURES if k in syn.truth}
     if same_recording(syn.truth, row):
         return dict(row, **figures, reused=True)
     return dict(case_row(diagnose_synth(syn, eff, seed)), reused=False)  # case_row has the figures
@@ -102,11 +102,14 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description="the committed chamber cases re-synthesised with other synth options")
     ap.add_argument("out", help="rows (JSON lines); OUT with .json for the scores")
     ap.add_argument("--per-beat-floor", action="store_true", help="synthesize(..., per_beat_floor=True)")
+    ap.add_argument("--beat-floor", action="store_true", help="synthesize(..., beat_floor=True)")
+    ap.add_argument("--rows", default=str(COMMITTED), help="the committed rows to re-synthesise (a case log)")
     ap.add_argument("--log", help="a case log to resume")
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args()
     try:
-        rows = run_experiment({"per_beat_floor": a.per_beat_floor}, read_log(COMMITTED), a.log, a.workers)
+        options = {k: True for k, on in (("per_beat_floor", a.per_beat_floor), ("beat_floor", a.beat_floor)) if on}
+        rows = run_experiment(options, read_log(a.rows), a.log, a.workers)
     except (KitError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)  # bad input, as the compliance CLI exits

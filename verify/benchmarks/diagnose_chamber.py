@@ -119,6 +119,8 @@ def case_row(r: dict) -> dict:
             "footprint_enlarged": bool(r["truth"].get("footprint_enlarged", False)),
             "footprint_rel_noise_refit": r["truth"].get("footprint_rel_noise_refit"),
             "footprint_beat_rel_noise_refit": r["truth"].get("footprint_beat_rel_noise_refit"),
+            **({"footprint_beat_replay_rel_noise": r["truth"]["footprint_beat_replay_rel_noise"]}
+               if "footprint_beat_replay_rel_noise" in r["truth"] else {}),
             **row_fields(r.get("visible") or {}),
             "param_ok": (_param_ok(SimpleNamespace(parameters=r["parameters"]), r["truth"])
                          if ok and eff != "none" else None),
@@ -199,11 +201,15 @@ def score(rows: list[dict]) -> dict:
     })
     # Accuracy against what a recalibration leaves of the effect, only where every effect row has the figure (a
     # curve of some rows would mix records): verify.synth_footprint's full refit (closed loop), the synth's own
-    # chord refit (closed loop), that refit per beat (what a prediction from each beat's start can see), and
-    # the diagnosis's own calibration without noise (chamber_visible).
+    # chord refit (closed loop), that refit per beat (a quadratic per beat taken out: a proxy), the nominal
+    # replayed beat by beat from the true start states and refitted (verify.synth_beat_replay: the faithful
+    # per-beat footprint, the synth's floor since session 18), and the diagnosis's own calibration without
+    # noise (chamber_visible).
     for key, fig, bins in (("chamber_detection_curve_footprint", "footprint_rel_noise", FOOTPRINT_BINS),
                            ("chamber_detection_curve_footprint_refit", "footprint_rel_noise_refit", FOOTPRINT_BINS),
                            ("chamber_detection_curve_footprint_beat", "footprint_beat_rel_noise_refit",
+                            FOOTPRINT_BINS),
+                           ("chamber_detection_curve_footprint_beat_replay", "footprint_beat_replay_rel_noise",
                             FOOTPRINT_BINS),
                            ("chamber_detection_curve_visible", "footprint_visible_rel_noise", VISIBLE_BINS),
                            ("chamber_detection_curve_visible_locked", "footprint_visible_locked_rel_noise",

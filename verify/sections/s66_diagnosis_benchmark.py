@@ -97,6 +97,9 @@ def build(ctx) -> str:
         curves["footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_refit"]
     if "chamber_detection_curve_footprint_beat" in s and "chamber_detection_curve_visible" not in s:
         curves["per-beat footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_beat"]
+    if "chamber_detection_curve_footprint_beat_replay" in s:
+        curves["per-beat replay footprint / noise (the synth's floor)"] = s[
+            "chamber_detection_curve_footprint_beat_replay"]
     visible = ""
     if "chamber_detection_curve_visible" in s:
         curves["visible footprint / noise (the diagnosis's calibration)"] = s["chamber_detection_curve_visible"]
@@ -120,7 +123,7 @@ def build(ctx) -> str:
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
     return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(logs)
-            + _history(logs) + _pump_experiment(logs) + fig)
+            + _history(logs) + _pump_experiment(logs) + _beat_floor_experiment(logs) + fig)
 
 
 def _committed_logs() -> Callable[[str], list[dict]]:
@@ -212,6 +215,66 @@ def _pump_experiment(logs: Callable[[str], list[dict]]) -> str:
             f"({html.escape(meta['setup'])}; run on commit {html.escape(meta['commit'])}, "
             f"{html.escape(meta['date'])}). {against} -> the experiment's, on the same recordings: "
             f"{html.escape('; '.join(parts))}. {html.escape(meta.get('note', ''))}</p>")
+
+
+# the per-beat replay floor experiment (session 18): each committed sample and its rows under the experiment
+BEAT_FLOOR = (("benchmark", "chamber.jsonl", "chamber_beat_floor.jsonl"),
+              ("replicate", "chamber_replicate.jsonl", "chamber_replicate_beat_floor.jsonl"),
+              ("second replicate", "chamber_replicate2.jsonl", "chamber_replicate2_beat_floor.jsonl"))
+
+
+def _beat_floor_experiment(logs: Callable[[str], list[dict]]) -> str:
+    """The floor held for the per-beat replay footprint (``synthesize(beat_floor=True)``,
+    ``verify.benchmarks.chamber_synth_experiment``), where its rows are committed: per sample the committed rows
+    against the experiment's on the same cases, all samples pooled, and what a closed-loop recalibration leaves
+    of the records it re-sized."""
+    from verify.benchmarks.chamber_pump_input import paired
+    from verify.benchmarks.diagnose_chamber import wilson_ci95
+
+    meta_path = RESULTS / "chamber_beat_floor.json"
+    if not meta_path.exists():
+        return ""
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    parts, pooled, resized = [], {"committed": [], "beat_floor": []}, []
+    for name, committed_log, exp_log in BEAT_FLOOR:
+        exp, committed = logs(exp_log), logs(committed_log)
+        p = paired(committed, exp, ("committed", "beat_floor"))
+        if not p["cases"]:
+            continue
+        keys = {(r["effect"], r["seed"]) for r in exp}
+        pooled["committed"] += [r for r in committed if (r["effect"], r["seed"]) in keys]
+        pooled["beat_floor"] += exp
+        resized += [r for r in exp if not r.get("reused", True)]
+        fig = {k: f"{_fmt(p['committed'][k])} -> {_fmt(p['beat_floor'][k])}"
+               for k in ("chamber_family_accuracy", "chamber_none_accuracy", "chamber_param_within_20pct")}
+        changed = ", ".join(f"{c['effect']} {c['seed']} {c['committed']} -> {c['beat_floor']}"
+                            for c in p["changed"]) or "none"
+        parts.append(f"{name} ({p['cases']} cases, {sum(not r.get('reused', True) for r in exp)} re-sized): right "
+                     f"family named first {fig['chamber_family_accuracy']}, no effect answered none "
+                     f"{fig['chamber_none_accuracy']}, parameters within 20 % {fig['chamber_param_within_20pct']}; "
+                     f"first names changed: {changed}")
+    if not parts:
+        return ""
+
+    def frac(rs: list[dict]) -> str:
+        sel = [r for r in rs if r["effect"] != "none"]
+        k = sum(bool(r["correct"]) for r in sel)
+        ci = wilson_ci95(k, len(sel))
+        return f"{k}/{len(sel)}" + ("" if ci is None else f" ({ci[0]:.2f}-{ci[1]:.2f})")
+
+    loud = sorted((r for r in resized if (r.get("footprint_rel_noise_refit") or 0.0) > 1.0),
+                  key=lambda r: r["footprint_rel_noise_refit"])
+    left = ("" if not loud else
+            f" Of the {len(resized)} re-sized records, {len(loud)} leave more than the noise after a closed-loop "
+            f"recalibration (the synth's refit, {loud[0]['footprint_rel_noise_refit']:.2f}-"
+            f"{loud[-1]['footprint_rel_noise_refit']:.2f} x noise: "
+            + ", ".join(f"{r['effect']} {r['seed']}" for r in loud) + ").")
+    return (f"<p><strong>Experiment, not the benchmark's sizing: each effect sized so that a replay of each beat "
+            f"from its start still sees half its drawn size</strong> ({html.escape(meta['setup'])}; run on commit "
+            f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}). The committed rows -&gt; the "
+            f"experiment's, on the same cases: {html.escape('; '.join(parts))}. All samples pooled, the right "
+            f"family named first: {frac(pooled['committed'])} -&gt; {frac(pooled['beat_floor'])}."
+            f"{html.escape(left)} {html.escape(meta.get('note', ''))}</p>")
 
 
 def _history(logs: Callable[[str], list[dict]]) -> str:
