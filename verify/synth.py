@@ -80,9 +80,10 @@ NOISE_CHANNELS = ("p_fluid_mmHg", "p_air_mmHg", "w_mm")
 # (estimate) factors refitted. It keeps what a restart does not remove (R_s*Q_in, a gain); only a restart's
 # level and drift go. On the committed benchmark's records the orifice_law ones leave 0.02-0.06 x noise, every
 # other record 0.09 or more. CHOICE: an experiment, not the benchmark's sizing (``beat_floor=True``: the floor
-# held for it too). It names 3 of the 5 orifice_law records, but an orifice part large enough for a per-beat
-# prediction to see leaves 1.0-2.3 x noise after a closed-loop recalibration: no size of a laminar part is
-# both seen beat by beat and concealed in a closed-loop replay of the calibrated bench (docs/synth.md).
+# held for it too). It names 3 of the benchmark's 5 orifice_law records, but an orifice part large enough for
+# a per-beat prediction to see leaves 0.83-2.29 x noise after a closed-loop recalibration (7 of 8 records above
+# it): no size of a laminar part is both seen beat by beat and concealed in a closed-loop replay of the
+# calibrated bench (docs/synth.md).
 FOOTPRINT_CHANNELS = NOISE_CHANNELS + ("u_valve_mV",)  # u: the diagnosis's input, so it is evidence too
 FOOTPRINT_STEP = 4  # every 4th logger sample (128 Hz): the refit directions are slower than 30 Hz
 FOOTPRINT_DF = 1e-4  # factor step of the refit's central-difference Jacobian
