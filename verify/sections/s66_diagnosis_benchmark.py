@@ -98,7 +98,7 @@ def build(ctx) -> str:
     if "chamber_detection_curve_footprint_beat" in s and "chamber_detection_curve_visible" not in s:
         curves["per-beat footprint / noise (the synth's refit)"] = s["chamber_detection_curve_footprint_beat"]
     if "chamber_detection_curve_footprint_beat_replay" in s:
-        curves["per-beat replay footprint / noise (the synth's floor)"] = s[
+        curves["per-beat replay footprint / noise (the synth's replay)"] = s[
             "chamber_detection_curve_footprint_beat_replay"]
     visible = ""
     if "chamber_detection_curve_visible" in s:
