@@ -203,7 +203,7 @@ def score(rows: list[dict]) -> dict:
     # curve of some rows would mix records): verify.synth_footprint's full refit (closed loop), the synth's own
     # chord refit (closed loop), that refit per beat (a quadratic per beat taken out: a proxy), the nominal
     # replayed beat by beat from the true start states and refitted (verify.synth_beat_replay: the faithful
-    # per-beat footprint, the synth's floor since session 18), and the diagnosis's own calibration without
+    # per-beat footprint; the floor of the beat_floor experiment), and the diagnosis's own calibration without
     # noise (chamber_visible).
     for key, fig, bins in (("chamber_detection_curve_footprint", "footprint_rel_noise", FOOTPRINT_BINS),
                            ("chamber_detection_curve_footprint_refit", "footprint_rel_noise_refit", FOOTPRINT_BINS),
