@@ -92,3 +92,23 @@ def test_a_log_gets_each_recordings_beat_footprint_and_a_row_the_synth_no_longer
     with pytest.raises(KitError, match=r"rows\.jsonl, row 2, field 'truth_parameters'"):
         add_beat_footprints(str(log), str(out))
     assert not out.exists()  # nothing written
+
+
+def test_a_benchmark_case_carries_its_beat_footprint_beside_the_diagnosis(monkeypatch):
+    from types import SimpleNamespace
+
+    import verify.benchmarks.chamber_visible as visible
+    import verify.diagnose.engine as engine
+    from verify.benchmarks.diagnose_chamber import case_row
+    from verify.diagnose.bench_cases import diagnose_synth
+
+    # the diagnosis itself is not what is checked here: a stand-in answering none
+    monkeypatch.setattr(engine, "diagnose", lambda rec, nominal: SimpleNamespace(
+        effect="none", effects=[], parameters={"final": {}}, timing_s=0.0, ranking=[], unexplained=None))
+    monkeypatch.setattr(visible, "visible_footprint", lambda syn: {})
+    syn = synth.synthesize("series_resistance", 23, 6.0)
+    row = case_row(diagnose_synth(syn, "series_resistance", 23))
+    assert row["footprint_beat_replay_rel_noise"] == beat_footprint(syn.truth)["footprint"] > 0.0
+    assert "footprint_beat_replay_rel_noise" not in syn.truth  # the synth's own truth is left as it was
+    assert "footprint_beat_replay_rel_noise" not in case_row(diagnose_synth(synth.synthesize("none", 23, 6.0),
+                                                                            "none", 23))

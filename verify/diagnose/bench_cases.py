@@ -26,7 +26,8 @@ def diagnose_case(effect: str, seed: int, duration_s: float) -> dict:
 
 def diagnose_synth(syn, effect: str, seed: int) -> dict:
     """The chamber diagnosis of one synthesised recording (``verify.synth.Synth``): its summary, the truth, and
-    what the diagnosis's calibration leaves of the effect without noise (``chamber_visible``, for scoring)."""
+    for scoring what the diagnosis's calibration leaves of the effect without noise (``chamber_visible``) and
+    what a replay of each beat from its true start leaves (``verify.synth_beat_replay``, in the truth)."""
     from ref.recording import Recording
     from verify.benchmarks.chamber_visible import visible_footprint
     from verify.diagnose.engine import diagnose
@@ -38,8 +39,13 @@ def diagnose_synth(syn, effect: str, seed: int) -> dict:
             "delta_aic", "delta_bic", "significant", "aliases", "parameters", "side_evidence", "raw_test_waived",
             "named_on_heldout_alone")
     ranking = [{k: r[k] for k in keep if k in r} for r in d.ranking if r.get("applicable", True)]
+    truth = syn.truth
+    if effect != "none" and "footprint_beat_replay_rel_noise" not in truth:
+        from verify.synth_beat_replay import beat_footprint
+
+        truth = dict(truth, footprint_beat_replay_rel_noise=beat_footprint(truth)["footprint"])
     return {"effect": effect, "seed": seed, "named": d.effect, "effects": list(d.effects),
-            "parameters": d.parameters, "truth": syn.truth, "timing_s": d.timing_s, "ranking": ranking,
+            "parameters": d.parameters, "truth": truth, "timing_s": d.timing_s, "ranking": ranking,
             "unexplained": sorted((d.unexplained or {}).keys()), "visible": visible_footprint(syn)}
 
 
