@@ -176,7 +176,8 @@ def test_section_pairs_the_beat_floor_experiment_with_each_committed_sample(tmp_
     assert "replicate (2 cases, 1 re-sized): right family named first 0.000 -&gt; 1.000" in html
     assert "second replicate (" not in html  # none committed here
     # pooled over both samples: 1 of 3 effect cases right -> 3 of 3
-    assert "the right family named first: 1/3 (0.06-0.79) -&gt; 3/3 (0.44-1.00)." in html
+    assert ("the right family named first: 1/3 (95 % interval 0.06-0.79) -&gt; 3/3 (95 % interval 0.44-1.00)."
+            in html)
     # the re-sized records a closed-loop recalibration leaves above the noise, smallest first
-    assert ("Of the 3 re-sized records, 2 leave more than the noise after a closed-loop recalibration (the synth&#x27;s "
-            "refit, 1.30-2.10 x noise: orifice_law 30, orifice_law 1).") in html
+    assert ("Of the 3 re-sized records, 2 leave more than the noise after a closed-loop recalibration (the "
+            "synth&#x27;s refit, 1.30-2.10 x noise: orifice_law 30, orifice_law 1).") in html

@@ -33,6 +33,7 @@ import math
 from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import pandas as pd
@@ -234,12 +235,15 @@ def _true_bench(rng: np.random.Generator, op: dict, bench: Bench,
     return true, {"factors": f, "values": values}
 
 
-def _run(bench: Bench, op: dict, duration_s: float, seed: int, aug: np.ndarray, noise: bool):
+def _run(bench: Bench, op: dict, duration_s: float, seed: int, aug: np.ndarray, noise: bool,
+         capture_ticks: Sequence[int] = ()):
+    """The synth's closed loop at ``op``; ``capture_ticks``: ``run_closed_loop``'s (the state kept there)."""
     from ref.closed_loop import run_closed_loop
 
     ev = [(c["t_s"], CMD_SET_LINEAR, c["slope_mL_per_mmHg"], c["intercept_mL"], 0.0) for c in op["setpoint_changes"]]
     return run_closed_loop(duration_s, ev, bench=bench, seed=seed, initial_curve=(op["slope_mL_per_mmHg"],
-                           op["intercept_mL"]), settle_s=SETTLE_S, n_sub=SYNTH_N_SUB, aug=aug, noise=noise)
+                           op["intercept_mL"]), settle_s=SETTLE_S, n_sub=SYNTH_N_SUB, aug=aug, noise=noise,
+                           capture_ticks=capture_ticks)
 
 
 def _imprint(bench: Bench, op: dict, duration_s: float, seed: int, aug: np.ndarray, ref: pd.DataFrame) -> dict:

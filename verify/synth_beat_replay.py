@@ -77,7 +77,8 @@ class BeatReplay:
         starts = synth.beat_starts(probe.logger["q_in_Lmin"].to_numpy())  # the pump is the same in every run
         ticks = np.floor(t_rel[starts] / tick_s + 1e-9).astype(np.int64)
         self.k_starts, self.k_ends = ticks[:-1], ticks[1:]
-        run = _captured_run(true_bench, op, duration_s, seed, aug, self.k_starts)
+        run = synth._run(true_bench, op, duration_s, seed, aug, noise=False,
+                         capture_ticks=[int(k) for k in self.k_starts])
         self.log_t, self.t0_s, self.tick_s = run.log_t, run.t_start_s, tick_s
         self.u_ticks = np.ascontiguousarray(run.tick_out[:, T_U_mV])
         self.x_starts = np.zeros((self.k_starts.size, NX))
@@ -126,18 +127,6 @@ class BeatReplay:
         return {"footprint": max(rms.values()), "by_channel": rms,
                 "imprint": float(max(np.sqrt(np.mean(before[i] ** 2)) for i in range(m))),
                 "factors": dict(zip(self.keys, map(float, sol.x)))}
-
-
-def _captured_run(true_bench: Bench, op: dict, duration_s: float, seed: int, aug: np.ndarray, ticks: np.ndarray):
-    """``verify.synth._run`` (noiseless) with the plant state kept at the start of each of ``ticks``."""
-    from ref.closed_loop import run_closed_loop
-    from verify import synth
-
-    ev = [(c["t_s"], synth.CMD_SET_LINEAR, c["slope_mL_per_mmHg"], c["intercept_mL"], 0.0)
-          for c in op["setpoint_changes"]]
-    return run_closed_loop(duration_s, ev, bench=true_bench, seed=seed,
-                           initial_curve=(op["slope_mL_per_mmHg"], op["intercept_mL"]), settle_s=synth.SETTLE_S,
-                           n_sub=synth.SYNTH_N_SUB, aug=aug, noise=False, capture_ticks=[int(k) for k in ticks])
 
 
 def beat_footprint(truth: dict, bench: Bench | None = None) -> dict:

@@ -146,15 +146,6 @@ REPLICATES = (("chamber_replicate", "Replicate on fresh seeds"),
 def _replicate(logs: Callable[[str], list[dict]]) -> str:
     """The independent replicates on fresh seeds (``verify.benchmarks.chamber_replicate``, REPLICATES), where
     committed, and all pooled with the benchmark (``logs``: ``_committed_logs``)."""
-    from verify.benchmarks.diagnose_chamber import wilson_ci95
-
-    def frac(rs: list[dict], none: bool) -> str:
-        """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
-        sel = [r for r in rs if (r["effect"] == "none") == none]
-        k = sum(bool(r["correct"]) for r in sel)
-        ci = wilson_ci95(k, len(sel))
-        return f"{k}/{len(sel)}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
-
     shown = []
     for stem, heading in REPLICATES:
         meta_path = RESULTS / f"{stem}.json"
@@ -171,13 +162,23 @@ def _replicate(logs: Callable[[str], list[dict]]) -> str:
         if n == len(shown) - 1:
             every = logs("chamber.jsonl") + [r for _h, _m, x in shown for r in x]
             pooled = (f" Pooled with the benchmark{' and the other replicate' if len(shown) > 1 else ''}: "
-                      f"{frac(every, False)} and {frac(every, True)}.")
+                      f"{_frac(every, False)} and {_frac(every, True)}.")
         out.append(f"<p><strong>{html.escape(heading)}</strong> ({html.escape(meta['setup'])}; run on commit "
                    f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}): the right family named first in "
-                   f"{frac(rs, False)}, recordings without an effect answered <code>none</code> in "
-                   f"{frac(rs, True)}. Missed: {html.escape(missed)}.{pooled} "
+                   f"{_frac(rs, False)}, recordings without an effect answered <code>none</code> in "
+                   f"{_frac(rs, True)}. Missed: {html.escape(missed)}.{pooled} "
                    f"{html.escape(meta.get('note', ''))}</p>")
     return "".join(out)
+
+
+def _frac(rs: list[dict], none: bool) -> str:
+    """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
+    from verify.benchmarks.diagnose_chamber import wilson_ci95
+
+    sel = [r for r in rs if (r["effect"] == "none") == none]
+    k = sum(bool(r["correct"]) for r in sel)
+    ci = wilson_ci95(k, len(sel))
+    return f"{k}/{len(sel)}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
 
 
 def _pump_experiment(logs: Callable[[str], list[dict]]) -> str:
@@ -229,7 +230,6 @@ def _beat_floor_experiment(logs: Callable[[str], list[dict]]) -> str:
     against the experiment's on the same cases, all samples pooled, and what a closed-loop recalibration leaves
     of the records it re-sized."""
     from verify.benchmarks.chamber_pump_input import paired
-    from verify.benchmarks.diagnose_chamber import wilson_ci95
 
     meta_path = RESULTS / "chamber_beat_floor.json"
     if not meta_path.exists():
@@ -255,13 +255,6 @@ def _beat_floor_experiment(logs: Callable[[str], list[dict]]) -> str:
                      f"first names changed: {changed}")
     if not parts:
         return ""
-
-    def frac(rs: list[dict]) -> str:
-        sel = [r for r in rs if r["effect"] != "none"]
-        k = sum(bool(r["correct"]) for r in sel)
-        ci = wilson_ci95(k, len(sel))
-        return f"{k}/{len(sel)}" + ("" if ci is None else f" ({ci[0]:.2f}-{ci[1]:.2f})")
-
     loud = sorted((r for r in resized if (r.get("footprint_rel_noise_refit") or 0.0) > 1.0),
                   key=lambda r: r["footprint_rel_noise_refit"])
     left = ("" if not loud else
@@ -273,7 +266,7 @@ def _beat_floor_experiment(logs: Callable[[str], list[dict]]) -> str:
             f"from its start still sees half its drawn size</strong> ({html.escape(meta['setup'])}; run on commit "
             f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}). The committed rows -&gt; the "
             f"experiment's, on the same cases: {html.escape('; '.join(parts))}. All samples pooled, the right "
-            f"family named first: {frac(pooled['committed'])} -&gt; {frac(pooled['beat_floor'])}."
+            f"family named first: {_frac(pooled['committed'], False)} -&gt; {_frac(pooled['beat_floor'], False)}."
             f"{html.escape(left)} {html.escape(meta.get('note', ''))}</p>")
 
 
