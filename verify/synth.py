@@ -284,6 +284,21 @@ def per_beat_rms(x: np.ndarray, starts: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.concatenate(parts) ** 2))) if parts else float("nan")
 
 
+def refit_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """The bounds of a refit of the PERTURB factors: 1 +- 2u each (as ``verify.synth_footprint`` bounds them)."""
+    return (np.array([1.0 - 2.0 * u for u in PERTURB.values()]),
+            np.array([1.0 + 2.0 * u for u in PERTURB.values()]))
+
+
+def chord_jacobian(model, f0: np.ndarray) -> np.ndarray:
+    """The chord refit's Jacobian of ``model`` at the factors ``f0``: central differences at FOOTPRINT_DF."""
+    cols = []
+    for i in range(len(PERTURB)):
+        ends = [model(f0 + s * FOOTPRINT_DF * np.eye(len(PERTURB))[i]) for s in (1.0, -1.0)]
+        cols.append((ends[0] - ends[1]) / (2.0 * FOOTPRINT_DF))
+    return np.stack(cols, axis=1)
+
+
 class Refit:
     """What a refit of the (estimate) factors leaves of an imprint at one operating point: a bounded least-squares
     refit of the 7 PERTURB factors (to 1 +- 2u, as ``verify.synth_footprint`` bounds them) of the noiseless
@@ -304,16 +319,11 @@ class Refit:
         self.f0 = np.array([f[k] for k in PERTURB])
         self.ref = self.stack(ref)
         self.beats = beat_starts(ref["q_in_Lmin"].to_numpy()[::FOOTPRINT_STEP])  # the pump is the same in every run
-        self.bounds = (np.array([1.0 - 2.0 * u for u in PERTURB.values()]),
-                       np.array([1.0 + 2.0 * u for u in PERTURB.values()]))
+        self.bounds = refit_bounds()
 
     @cached_property
     def jac(self) -> np.ndarray:
-        cols = []
-        for i in range(len(PERTURB)):
-            ends = [self.model(self.f0 + s * FOOTPRINT_DF * np.eye(len(PERTURB))[i]) for s in (1.0, -1.0)]
-            cols.append((ends[0] - ends[1]) / (2.0 * FOOTPRINT_DF))
-        return np.stack(cols, axis=1)
+        return chord_jacobian(self.model, self.f0)
 
     def stack(self, lo: pd.DataFrame) -> np.ndarray:
         """FOOTPRINT_CHANNELS of a logger frame, every FOOTPRINT_STEP-th sample, relative to noise, end to end."""

@@ -67,8 +67,7 @@ class BeatReplay:
         self.bench, self.noise, self.op, self.n_sub = bench, true_bench.noise, op, synth.SYNTH_N_SUB
         self.keys = list(synth.PERTURB)
         self.f0 = np.array([f[k] for k in self.keys])
-        self.bounds = (np.array([1.0 - 2.0 * u for u in synth.PERTURB.values()]),
-                       np.array([1.0 + 2.0 * u for u in synth.PERTURB.values()]))
+        self.bounds = synth.refit_bounds()
         scale = synth._noise_rms(bench)
         self.scale = np.array([scale[ch] for ch in synth.NOISE_CHANNELS])
         probe = synth._run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False)
@@ -77,6 +76,8 @@ class BeatReplay:
         starts = synth.beat_starts(probe.logger["q_in_Lmin"].to_numpy())  # the pump is the same in every run
         ticks = np.floor(t_rel[starts] / tick_s + 1e-9).astype(np.int64)
         self.k_starts, self.k_ends = ticks[:-1], ticks[1:]
+        if self.k_starts.size == 0:
+            raise ValueError("no complete beat to replay")
         run = synth._run(true_bench, op, duration_s, seed, aug, noise=False,
                          capture_ticks=[int(k) for k in self.k_starts])
         self.log_t, self.t0_s, self.tick_s = run.log_t, run.t_start_s, tick_s
@@ -84,8 +85,6 @@ class BeatReplay:
         self.x_starts = np.zeros((self.k_starts.size, NX))
         for j in (X_W_mm, X_PA_Pa, X_SPOOL_mV):
             self.x_starts[:, j] = run.captured[:, j]
-        if self.k_starts.size == 0:
-            raise ValueError("no complete beat to replay")
         self.log_first = np.searchsorted(self.log_t, self.t0_s + self.k_starts * tick_s - 1e-12).astype(np.int64)
         last = int(np.searchsorted(self.log_t, self.t0_s + self.k_ends[-1] * tick_s - 1e-12))
         self.rows = np.arange(int(self.log_first[0]), last)[::synth.FOOTPRINT_STEP]
@@ -112,12 +111,7 @@ class BeatReplay:
 
         from verify import synth
 
-        n = len(synth.PERTURB)
-        cols = []
-        for i in range(n):
-            e = synth.FOOTPRINT_DF * np.eye(n)[i]
-            cols.append((self.model(self.f0 + e) - self.model(self.f0 - e)) / (2.0 * synth.FOOTPRINT_DF))
-        jac = np.stack(cols, axis=1)
+        jac = synth.chord_jacobian(self.model, self.f0)
         r0 = self.model(self.f0) - self.target
         sol = least_squares(lambda x: self.model(x) - self.target, self.f0, jac=lambda x: jac, bounds=self.bounds,
                             x_scale=0.05, max_nfev=synth.FOOTPRINT_NFEV)
