@@ -149,3 +149,50 @@ def test_a_truth_replays_to_its_recording_and_to_its_noiseless_twins(effect, see
     moved = max(float(np.abs(clean[ch] - clean_none[ch]).max()) for ch in ("p_fluid_mmHg", "p_air_mmHg", "w_mm"))
     assert (moved > 0.0) is (effect != "none")
     assert clean["t_s"].equals(clean_none["t_s"]) and clean["q_in_Lmin"].equals(clean_none["q_in_Lmin"])
+
+
+def test_a_pair_plants_two_effects_the_first_sized_as_it_is_alone():
+    """synthesize_pair: the first effect takes synthesize's own draws (the same operating point, plant, noise and
+    size when no redraw is needed), the second its own; both are planted, so the recording is the single
+    effect's plus what the second adds, and the truth names both."""
+    from verify.synth import synthesize_pair
+
+    one = synthesize("series_resistance", 4, DUR)
+    two = synthesize_pair("series_resistance", "sensor_gain_offset", 4, DUR)
+    t = two.truth
+    assert t["effects"] == ["series_resistance", "sensor_gain_offset"] and t["effect"] == "series_resistance+sensor_gain_offset"
+    assert t["operating_redraws"] == one.truth["operating_redraws"] == 0 and t["operating"] == one.truth["operating"]
+    first, second = t["planted"]
+    assert first["parameters"] == one.truth["parameters"] and first["size_rel_noise"] == one.truth["size_rel_noise"]
+    assert second["effect"] == "sensor_gain_offset" and second["parameters"]["gain"] != 0.0
+    assert t["sized"] == [True, True] and 0.15 <= second["size_rel_noise"]
+    ch = second["parameters"]["channel"]
+    diff = two.recording[ch].to_numpy() - one.recording[ch].to_numpy()
+    assert np.any(diff != 0.0)  # the gain is planted too
+
+
+@pytest.mark.parametrize("pair,field", [(("air_leak", "air_leak"), "air_leak, air_leak"), (("none", "air_leak"), "none"),
+                                        (("air_leak", "bogus"), "bogus")])
+def test_a_pair_of_the_same_effect_none_or_an_unknown_name_is_refused(pair, field):
+    from ref.errors import KitError
+    from verify.synth import synthesize_pair
+
+    with pytest.raises(KitError) as exc:
+        synthesize_pair(*pair, 1, DUR)
+    assert exc.value.field == "--effect" and exc.value.value == field
+
+
+def test_cli_plants_two_effects_and_refuses_three(tmp_path, capsys):
+    out = tmp_path / "pair"
+    assert main(["synth", "--effect", "series_resistance", "--effect", "sensor_gain_offset", "--seed", "4",
+                 "--out", str(out), "--duration", str(DUR)]) == 0
+    said = capsys.readouterr().out
+    truth = json.loads((out / "truth.json").read_text())
+    assert truth["effects"] == ["series_resistance", "sensor_gain_offset"]
+    assert "effect series_resistance + sensor_gain_offset" in said
+    for p in truth["planted"]:
+        assert f"{p['effect']}: imprint {p['size_rel_noise']:.2f} x noise" in said
+    bad = tmp_path / "three"
+    assert main(["synth", "--effect", "air_leak", "--effect", "gas_polytropic", "--effect", "trapped_air",
+                 "--out", str(bad), "--duration", str(DUR)]) == 2
+    assert "at most two effects" in capsys.readouterr().err and not bad.exists()

@@ -437,6 +437,112 @@ def _beat_floor(fam: Family, slot: int, val: float, bench: Bench, true_bench: Be
     return new, last["fp"], True
 
 
+@dataclass(frozen=True)
+class Draw:
+    """One planted effect's own draws: its concealed size (imprint / noise), its sign and its channel."""
+
+    effect: str
+    target: float
+    sign: float
+    channel: str
+
+
+def _draw(effect: str, rng: np.random.Generator, size_rel_noise: float | None = None) -> Draw:
+    target = float(rng.uniform(*CONCEAL_RANGE))
+    if size_rel_noise is not None:
+        target = float(size_rel_noise)
+    sign = 1.0 if rng.random() < 0.5 else -1.0
+    return Draw(effect, target, sign, NOISE_CHANNELS[int(rng.integers(0, 3))])
+
+
+@dataclass
+class Floors:
+    """Which footprint floors the sizing holds (``synthesize``'s arguments of the same names)."""
+
+    footprint_floor: bool = True
+    per_beat_floor: bool = False
+    beat_floor: bool = False
+
+
+def _sized(draw: Draw, bench: Bench, true_bench: Bench, op: dict, perturbed: dict, duration_s: float, seed: int,
+           ref: pd.DataFrame, floors: Floors) -> dict:
+    """One effect sized at one operating point (``ref``: its noiseless run without any effect): its slot, value,
+    imprint and footprints, and whether it carries its drawn size there (``sized``)."""
+    fam = FAMILIES[draw.effect]
+    slot = CHANNEL_SLOTS[draw.effect][draw.channel] if draw.effect in CHANNEL_SLOTS else fam.slot
+    noise, target = _noise_rms(bench), draw.target
+    val, imp, lo = _size(fam, slot, true_bench, op, duration_s, seed, draw.sign, target, noise, ref)
+    sized = target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR
+    fp, fp_beat, fp_replay, enlarged = None, None, None, False
+    if sized and floors.footprint_floor:
+        refit = Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
+        goal = target / REDRAW_FACTOR
+        new, fps, lo = _floor(fam, slot, val, lo, true_bench, op, duration_s, seed, goal, refit)
+        if floors.per_beat_floor:  # then what a prediction from each beat's start sees of that (the experiment)
+            new, fps, lo = _floor(fam, slot, new, lo, true_bench, op, duration_s, seed, goal, refit,
+                                  which=1, fps=fps, accept=0.9)
+        if new != val:
+            enlarged, val, imp = True, new, _imprint_of(lo, ref)
+        fp, fp_beat = fps
+        sized = (fp_beat if floors.per_beat_floor else fp) >= goal * 0.9
+        if sized and floors.beat_floor:
+            new, fp_replay, more = _beat_floor(fam, slot, val, bench, true_bench, op, perturbed["factors"],
+                                               duration_s, seed, goal)
+            if more:  # the closed-loop figures of the enlarged effect, for the truth
+                a_new = np.zeros(N_AUG)
+                a_new[slot] = new
+                lo = _run(true_bench, op, duration_s, seed, a_new, noise=False).logger
+                enlarged, val, imp = True, new, _imprint_of(lo, ref)
+                fp, fp_beat = refit.footprints(lo)
+            sized = fp_replay >= goal * 0.9
+    return {"slot": int(slot), "val": float(val), "imp": imp, "fp": fp, "fp_beat": fp_beat, "fp_replay": fp_replay,
+            "enlarged": enlarged, "sized": sized}
+
+
+def _effect_truth(draw: Draw, sz: dict, noise: dict) -> dict:
+    """A sized effect's entries of truth.json."""
+    out: dict = {}
+    if sz["fp"] is not None:
+        out.update(footprint_rel_noise_refit=sz["fp"], footprint_beat_rel_noise_refit=sz["fp_beat"],
+                   footprint_enlarged=sz["enlarged"])
+    if sz["fp_replay"] is not None:
+        out.update(footprint_beat_replay_rel_noise=sz["fp_replay"])
+    fam, val, imp = FAMILIES[draw.effect], sz["val"], sz["imp"]
+    params = {fam.param: float(val)}
+    if draw.effect == "sensor_gain_offset":
+        params = {"channel": draw.channel, "gain": float(val), "offset": 0.0}
+    elif draw.effect in CHANNEL_SLOTS:
+        params = {"channel": draw.channel, fam.param: float(val)}
+    out.update(parameters=params, slot=sz["slot"], imprint_rms=imp,
+               imprint_over_noise={ch: imp[ch] / noise[ch] for ch in NOISE_CHANNELS},
+               size_rel_noise=_ratio(imp, noise), target_size_rel_noise=draw.target, concealment=fam.how)
+    return out
+
+
+def _size_all(draws: Sequence[Draw], seed: int, duration_s: float, bench: Bench, logger_input_noise: bool,
+              op: dict, true_bench: Bench, perturbed: dict, floors: Floors) -> tuple[dict, Bench, dict, int, list]:
+    """Every effect of ``draws`` sized at one operating point, redrawn (its own seeded stream, at most
+    MAX_REDRAWS times) until each carries its drawn size there: the operating point, the true bench, its
+    perturbation, the redraws taken and each effect's ``_sized``. Effects after one that does not carry its
+    size are sized only at the last operating point."""
+    for redraw in range(MAX_REDRAWS + 1):
+        if redraw:  # its own stream: a recording sized on the first draw is as it always was
+            rng_op = np.random.default_rng([seed, 6, redraw])
+            op = _operating(rng_op, duration_s, bench)
+            true_bench, perturbed = _true_bench(rng_op, op, bench, logger_input_noise)
+        ref = _run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger
+        szs: list[dict] = []
+        for d in draws:
+            szs.append(_sized(d, bench, true_bench, op, perturbed, duration_s, seed, ref, floors))
+            if not szs[-1]["sized"]:
+                break
+        if len(szs) == len(draws) and szs[-1]["sized"]:
+            break
+    for d in draws[len(szs):]:
+        szs.append(_sized(d, bench, true_bench, op, perturbed, duration_s, seed, ref, floors))
+    return op, true_bench, perturbed, redraw, szs
+
+
 def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
                size_rel_noise: float | None = None, logger_input_noise: bool = True,
                footprint_floor: bool = True, per_beat_floor: bool = False, beat_floor: bool = False) -> Synth:
@@ -455,73 +561,71 @@ def synthesize(effect: str, seed: int, duration_s: float = 60.0, bench: Bench = 
     states, refitted) and records that footprint (``footprint_beat_replay_rel_noise``).
     """
     check_effect(effect)
-    if not (5.0 <= duration_s <= 3600.0):
-        raise KitError("duration must be 5-3600 s", field="--duration", value=duration_s)
+    _check_duration(duration_s)
     rng = np.random.default_rng([seed, 6])
     op = _operating(rng, duration_s, bench)
     true_bench, perturbed = _true_bench(rng, op, bench, logger_input_noise)
-    target = float(rng.uniform(*CONCEAL_RANGE))
-    if size_rel_noise is not None:
-        target = float(size_rel_noise)
-    sign = 1.0 if rng.random() < 0.5 else -1.0
-    gain_channel = NOISE_CHANNELS[int(rng.integers(0, 3))]
+    draw = _draw(effect, rng, size_rel_noise)
     noise = _noise_rms(bench)
     aug = np.zeros(N_AUG)
     truth = {"effect": effect, "seed": seed, "parameters": {}, "n_sub": SYNTH_N_SUB, "duration_s": duration_s,
              "operating": op, "perturbed": perturbed, "noise_rms": noise,
              "logger_input_noise": bool(logger_input_noise)}
     if effect != "none":
-        fam = FAMILIES[effect]
-        slot = CHANNEL_SLOTS[effect][gain_channel] if effect in CHANNEL_SLOTS else fam.slot
-        for redraw in range(MAX_REDRAWS + 1):
-            if redraw:  # its own stream: a recording sized on the first draw is as it always was
-                rng_op = np.random.default_rng([seed, 6, redraw])
-                op = _operating(rng_op, duration_s, bench)
-                true_bench, perturbed = _true_bench(rng_op, op, bench, logger_input_noise)
-            ref = _run(true_bench, op, duration_s, seed, np.zeros(N_AUG), noise=False).logger
-            val, imp, lo = _size(fam, slot, true_bench, op, duration_s, seed, sign, target, noise, ref)
-            sized = target / REDRAW_FACTOR <= _ratio(imp, noise) <= target * REDRAW_FACTOR
-            fp, fp_beat, fp_replay, enlarged = None, None, None, False
-            if sized and footprint_floor:
-                refit = Refit(bench, true_bench, op, perturbed["factors"], duration_s, seed, ref)
-                goal = target / REDRAW_FACTOR
-                new, fps, lo = _floor(fam, slot, val, lo, true_bench, op, duration_s, seed, goal, refit)
-                if per_beat_floor:  # then what a prediction from each beat's start sees of that (the experiment)
-                    new, fps, lo = _floor(fam, slot, new, lo, true_bench, op, duration_s, seed, goal, refit,
-                                          which=1, fps=fps, accept=0.9)
-                if new != val:
-                    enlarged, val, imp = True, new, _imprint_of(lo, ref)
-                fp, fp_beat = fps
-                sized = (fp_beat if per_beat_floor else fp) >= goal * 0.9
-                if sized and beat_floor:
-                    new, fp_replay, more = _beat_floor(fam, slot, val, bench, true_bench, op, perturbed["factors"],
-                                                       duration_s, seed, goal)
-                    if more:  # the closed-loop figures of the enlarged effect, for the truth
-                        a_new = np.zeros(N_AUG)
-                        a_new[slot] = new
-                        lo = _run(true_bench, op, duration_s, seed, a_new, noise=False).logger
-                        enlarged, val, imp = True, new, _imprint_of(lo, ref)
-                        fp, fp_beat = refit.footprints(lo)
-                    sized = fp_replay >= goal * 0.9
-            if sized:
-                break
+        op, true_bench, perturbed, redraw, (sz,) = _size_all(
+            [draw], seed, duration_s, bench, logger_input_noise, op, true_bench, perturbed,
+            Floors(footprint_floor, per_beat_floor, beat_floor))
         truth.update(operating=op, perturbed=perturbed, operating_redraws=redraw)
-        if fp is not None:
-            truth.update(footprint_rel_noise_refit=fp, footprint_beat_rel_noise_refit=fp_beat,
-                         footprint_enlarged=enlarged)
-        if fp_replay is not None:
-            truth.update(footprint_beat_replay_rel_noise=fp_replay)
-        aug[slot] = val
-        params = {fam.param: float(val)}
-        if effect == "sensor_gain_offset":
-            params = {"channel": gain_channel, "gain": float(val), "offset": 0.0}
-        elif effect in CHANNEL_SLOTS:
-            params = {"channel": gain_channel, fam.param: float(val)}
-        truth.update(parameters=params, slot=int(slot), imprint_rms=imp,
-                     imprint_over_noise={ch: imp[ch] / noise[ch] for ch in NOISE_CHANNELS},
-                     size_rel_noise=_ratio(imp, noise), target_size_rel_noise=target, concealment=fam.how)
+        truth.update(_effect_truth(draw, sz, noise))
+        aug[sz["slot"]] = sz["val"]
     else:
         truth.update(size_rel_noise=0.0, concealment="no effect")
+    return _record(true_bench, op, duration_s, seed, aug, bench, truth)
+
+
+def synthesize_pair(first: str, second: str, seed: int, duration_s: float = 60.0, bench: Bench = BENCH,
+                    size_rel_noise: float | None = None) -> Synth:
+    """One synthetic recording with TWO effects planted (different FAMILIES names), for the forward search.
+
+    Each is sized as ``synthesize`` sizes one (drawn size, footprint floor) at the same operating point, against
+    the run without any effect, and both are planted: each alone is concealed, together they leave about
+    sqrt(2) x as much. ``first`` takes the draws ``synthesize(first, seed)`` takes (the same operating point,
+    plant, noise and size, if no redraw is needed), ``second`` its own stream ([seed, 7]). The truth names both
+    (``effects``) and keeps each one's entries under ``planted``. ``size_rel_noise`` overrides both drawn sizes,
+    as ``synthesize``'s does."""
+    for e in (first, second):
+        check_effect(e)
+        if e == "none":
+            raise KitError("a pair plants two effects, not 'none'", field="--effect", value=e)
+    if first == second:
+        raise KitError("a pair plants two different effects", field="--effect", value=f"{first}, {second}")
+    _check_duration(duration_s)
+    rng = np.random.default_rng([seed, 6])
+    op = _operating(rng, duration_s, bench)
+    true_bench, perturbed = _true_bench(rng, op, bench, True)
+    draws = [_draw(first, rng, size_rel_noise), _draw(second, np.random.default_rng([seed, 7]), size_rel_noise)]
+    op, true_bench, perturbed, redraw, szs = _size_all(draws, seed, duration_s, bench, True, op, true_bench,
+                                                      perturbed, Floors())
+    noise = _noise_rms(bench)
+    aug = np.zeros(N_AUG)
+    for sz in szs:
+        aug[sz["slot"]] = sz["val"]
+    truth = {"effect": f"{first}+{second}", "effects": [first, second], "seed": seed, "n_sub": SYNTH_N_SUB,
+             "duration_s": duration_s, "operating": op, "perturbed": perturbed, "noise_rms": noise,
+             "logger_input_noise": True, "operating_redraws": redraw,
+             "sized": [bool(sz["sized"]) for sz in szs],
+             "planted": [dict(effect=d.effect, **_effect_truth(d, sz, noise)) for d, sz in zip(draws, szs)]}
+    return _record(true_bench, op, duration_s, seed, aug, bench, truth)
+
+
+def _check_duration(duration_s: float) -> None:
+    if not (5.0 <= duration_s <= 3600.0):
+        raise KitError("duration must be 5-3600 s", field="--duration", value=duration_s)
+
+
+def _record(true_bench: Bench, op: dict, duration_s: float, seed: int, aug: np.ndarray, bench: Bench,
+            truth: dict) -> Synth:
+    """The noisy closed-loop run with ``aug`` planted, its recording, sidecar and ``truth``."""
     run = _run(true_bench, op, duration_s, seed, aug, noise=True)
     rec = run.recording()
     sidecar = {
