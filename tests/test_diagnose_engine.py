@@ -214,8 +214,8 @@ def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_test
     # the same tie where the twin fails a naming test (as if its BIC were higher): it is no alternative
     real = Engine.compare
 
-    def twin_fails(self, base, cand, basis=None):
-        out = real(self, base, cand, basis)
+    def twin_fails(self, base, cand, basis=None, step=1):
+        out = real(self, base, cand, basis, step)
         if cand.augs and cand.augs[-1].name == "membrane_nonlinear_elasticity":
             out["significant"] = False
         return out
@@ -228,8 +228,8 @@ def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_test
 
     assert "(held-out ties: membrane_nonlinear_elasticity, not significant)" in fragment(d, "")
 
-    def twin_bic_higher(self, base, cand, basis=None):
-        out = real(self, base, cand, basis)
+    def twin_bic_higher(self, base, cand, basis=None, step=1):
+        out = real(self, base, cand, basis, step)
         if cand.augs and cand.augs[-1].name == "membrane_nonlinear_elasticity":
             out["delta_bic"] += 20.0  # very strong evidence against it on the training beats
         return out
@@ -308,8 +308,8 @@ def test_independent_evidence_decides_a_tie_vetoes_a_contradiction_and_stands_in
     # a hypothesis that fails only the raw held-out test is named when the evidence supports it, not otherwise
     real = Engine.compare
 
-    def raw_fails(self, base, cand, basis=None):
-        out = real(self, base, cand, basis)
+    def raw_fails(self, base, cand, basis=None, step=1):
+        out = real(self, base, cand, basis, step)
         if cand.augs:
             out["heldout_improvement_raw"] = -0.001  # ten standard errors worse
             out["heldout_improvement_raw_se"] = 0.0001
@@ -469,7 +469,7 @@ def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_nul
 
     from verify.diagnose import calibrate, calibrate_chamber
     from verify.diagnose.engine import THRESHOLD_DIR, load_threshold
-    from verify.diagnose.null_runs import alone_threshold, gated_threshold
+    from verify.diagnose.null_runs import alone_threshold, gated_threshold, later_thresholds
 
     for name, mod in (("windkessel2.json", calibrate), ("chamber.json", calibrate_chamber)):
         j = json.loads((THRESHOLD_DIR / name).read_text())
@@ -486,3 +486,83 @@ def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_nul
         in j["how"]
     assert "heldout_improvement_alone" not in json.loads((THRESHOLD_DIR / "windkessel2.json").read_text())
     assert not np.isfinite(load_threshold(NOM).get("heldout_improvement_alone", np.inf))
+    # the chamber's later steps: the rule on its one-effect runs, each of whose first step named its effect
+    later = j["later_runs"]
+    assert len(later) >= 10 and all(r["first"].split("[")[0] == r["effect"] for r in later)
+    pair = later_thresholds(later, (j["heldout_improvement"], j["heldout_improvement_alone"]), calibrate_chamber.MARGIN)
+    assert (j["heldout_improvement_later"], j["heldout_improvement_alone_later"]) == pytest.approx(pair, rel=1e-12)
+    assert f"= {100 * pair[0]:.2f} % and {100 * pair[1]:.2f} %." in j["how_later"]
+    assert "heldout_improvement_later" not in json.loads((THRESHOLD_DIR / "windkessel2.json").read_text())
+
+
+def test_a_later_step_has_its_own_thresholds_and_without_them_keeps_the_first_step_s():
+    data = NOM.prepare(make_recording(None, 3, duration_s=20.0)[0])
+    first = {"heldout_improvement": 0.05, "heldout_improvement_alone": 0.3, "unexplained_chi2": 4.0}
+    eng = Engine(NOM, data, threshold=dict(first))
+    assert eng.thresholds_at(1) == eng.thresholds_at(2) == eng.thresholds_at(3) == (0.05, 0.3)
+    eng = Engine(NOM, data, threshold=dict(first, heldout_improvement_later=0.2, heldout_improvement_alone_later=0.5))
+    assert eng.thresholds_at(1) == (0.05, 0.3) and eng.thresholds_at(2) == eng.thresholds_at(3) == (0.2, 0.5)
+    eng = Engine(NOM, data, threshold={"heldout_improvement": 0.05, "unexplained_chi2": 4.0})
+    assert eng.thresholds_at(2) == (0.05, np.inf)  # no alone test at any step (the Windkessel's file)
+
+
+def test_a_false_second_name_calibration_counts_only_records_whose_first_step_named_their_effect():
+    """null_runs.later_row / later_thresholds: the second step of a record whose first step named its one effect
+    is a record of false second names; one whose first step named another family, or nothing, is not used.
+    The later thresholds are the margin over what passed there, never below the first step's."""
+    from types import SimpleNamespace
+
+    from verify.diagnose.null_runs import later_row, later_thresholds
+
+    step2 = [_null_ranking_row("sensor_gain_offset[w_mm]", 30.6, 0.2, +8.6),   # through the raw test alone
+             _null_ranking_row("sensor_lag[w_mm]", 6.5, 0.1, -1.0),            # passes the gated tests
+             _null_ranking_row("air_leak", 9.0, -4.0, -3.0, se_pct=1.0)]       # raw worse by 4 errors
+    named = SimpleNamespace(steps=[{"added": "series_resistance", "ranking": []}, {"added": None, "ranking": step2}])
+    row = later_row(2903, "series_resistance", named)
+    assert row == {"seed": 2903, "effect": "series_resistance", "first": "series_resistance",
+                   "best_family": "sensor_gain_offset[w_mm]", "best_improvement": pytest.approx(0.306),
+                   "best_gated_family": "sensor_lag[w_mm]", "best_gated_improvement": pytest.approx(0.065),
+                   "best_alone_family": "sensor_gain_offset[w_mm]", "best_alone_improvement": pytest.approx(0.306)}
+    channel = SimpleNamespace(steps=[{"added": "sensor_lag[w_mm]", "ranking": []}, {"added": None, "ranking": step2}])
+    assert later_row(1, "sensor_lag", channel)["first"] == "sensor_lag[w_mm]"  # a channel variant is its family
+    for wrong in (SimpleNamespace(steps=[{"added": "channel_skew[p_fluid_mmHg]", "ranking": []},
+                                         {"added": None, "ranking": step2}]),
+                  SimpleNamespace(steps=[{"added": None, "ranking": step2}])):
+        assert later_row(2903, "series_resistance", wrong) is None
+    gated, alone = later_thresholds([row], (0.05, 0.2987), margin=1.25)
+    assert gated == pytest.approx(1.25 * 0.065) and alone == pytest.approx(1.25 * 0.306)
+    assert later_thresholds([], (0.05, 0.2987), margin=1.25) == (0.05, 0.2987)
+    low = dict(row, best_gated_improvement=0.01, best_alone_improvement=0.02)
+    assert later_thresholds([low], (0.05, 0.2987), margin=1.25) == (0.05, 0.2987)
+
+
+def test_the_forward_search_judges_each_later_step_on_the_later_thresholds():
+    """Engine wiring of thresholds_at: the first step names a planted series resistance on the first step's
+    thresholds; every second-step row is judged on the later ones. Shut (infinite), nothing more is named;
+    open (-inf: only the raw test and the veto are left), each second-step row is significant exactly when
+    its raw held-out test passes, which on this record differs from what the first step's thresholds say."""
+    from verify.diagnose.engine import passes_naming_tests, passes_raw_test
+
+    rec, _ = make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)
+    data = NOM.prepare(rec)
+    first = {"heldout_improvement": 0.05, "unexplained_chi2": np.inf}
+    shut = Engine(NOM, data, threshold=dict(first, heldout_improvement_later=np.inf,
+                                            heldout_improvement_alone_later=np.inf)).run()
+    assert shut.effects == ["series_resistance"] and shut.steps[1]["added"] is None
+    assert not any(r["significant"] for r in shut.steps[1]["ranking"])
+    opened = Engine(NOM, data, threshold=dict(first, heldout_improvement_later=-np.inf,
+                                              heldout_improvement_alone_later=-np.inf)).run()
+    assert opened.effect == "series_resistance"
+    rows = opened.steps[1]["ranking"]
+    assert rows and opened.steps[0]["ranking"][0]["key"] == "series_resistance"
+
+    def judged(r, gated, alone):
+        return passes_naming_tests(r["heldout_improvement_pct"] / 100, r["heldout_improvement_raw_pct"] / 100,
+                                   r["delta_bic"], gated, (r.get("side_evidence") or {}).get("verdict"),
+                                   r["heldout_improvement_raw_se_pct"] / 100, threshold_alone=alone)
+
+    sig = [r["significant"] for r in rows]
+    assert sig == [judged(r, -np.inf, -np.inf) for r in rows]
+    assert any(sig) and sig != [judged(r, 0.05, np.inf) for r in rows]  # the two are told apart here
+    assert all(r["significant"] == passes_raw_test(r["heldout_improvement_raw_pct"], r["heldout_improvement_raw_se_pct"])
+               for r in rows if "side_evidence" not in r)

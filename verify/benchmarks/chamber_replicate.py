@@ -40,14 +40,16 @@ def replicate_cases(per_family: int = 1, n_none: int = 5, seed0: int = REPLICATE
 
 
 def seeds_in_use(seed0: int) -> set[int]:
-    """The seeds of every other run (the benchmark, the chamber threshold's calibration, chamber_tie_rules'
+    """The seeds of every other run (the benchmark, the chamber thresholds' calibrations, chamber_tie_rules'
     fresh cases, and the replicates of the other origins at their largest committed design): a replicate from
-    ``seed0`` must use none of them."""
+    ``seed0`` must use none of them. (chamber_pairs' seeds are kept apart from these by its own test.)"""
     from verify.benchmarks.chamber_tie_rules import FRESH_SEED0, TIE_FAMILIES
     from verify.benchmarks.diagnose_chamber import benchmark_cases
+    from verify.diagnose.calibrate_chamber import LATER_SEED0
     from verify.diagnose.calibrate_chamber import SEED0 as CAL_SEED0
 
     used = ({s for _, s in benchmark_cases(5, 10)} | set(range(CAL_SEED0, CAL_SEED0 + 100))
+            | set(range(LATER_SEED0, LATER_SEED0 + 100))
             | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)})
     for other in (REPLICATE_SEED0, SECOND_SEED0):
         if other != seed0:

@@ -316,8 +316,9 @@ class Engine:
         return Profile(a, prec)
 
     # ---------------------------------------------------------------- comparison
-    def compare(self, base: Fit, cand: Fit, basis: Profile | None = None) -> dict:
-        """A candidate against the base on the held-out beats; ``basis`` (``profile_basis(base)``) profiles."""
+    def compare(self, base: Fit, cand: Fit, basis: Profile | None = None, step: int = 1) -> dict:
+        """A candidate against the base on the held-out beats; ``basis`` (``profile_basis(base)``) profiles;
+        ``step``: the forward search's step the candidate would be named at (its thresholds, ``thresholds_at``)."""
         mb, mc = base.metrics, cand.metrics
         # Fraction of the base's beat-averaged residual power removed; power below the noise floor of a
         # beat average (its squared standard error) is not structure, so the floor bounds the denominator.
@@ -339,23 +340,39 @@ class Engine:
         share = (mb["J_raw_per_beat"] - mc["J_raw_per_beat"]) / mb["J_raw"] if mb["J_raw"] > 0 else np.zeros(1)
         raw_se = float(np.std(share, ddof=1) * np.sqrt(share.size)) if share.size > 1 else 0.0
         d_bic = mc["bic"] - mb["bic"]
-        sig = passes_naming_tests(imp, imp_raw, d_bic, self.threshold["heldout_improvement"], raw_se=raw_se,
-                                  threshold_alone=self._threshold_alone())
+        gated, alone = self.thresholds_at(step)
+        sig = passes_naming_tests(imp, imp_raw, d_bic, gated, raw_se=raw_se, threshold_alone=alone)
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
-                    "heldout_improvement_raw_se": raw_se,
+                    "heldout_improvement_raw_se": raw_se, "step": int(step),
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
         self._mark_alone(out)
         return out
 
-    def _threshold_alone(self) -> float:
-        return float(self.threshold.get("heldout_improvement_alone", np.inf))
+    def thresholds_at(self, step: int) -> tuple[float, float]:
+        """The gated and the held-out-alone threshold of forward-search step ``step`` (1: the first name).
+
+        CHOICE (session 19): a later step has its own pair (``heldout_improvement_later``,
+        ``heldout_improvement_alone_later``), calibrated on records with exactly one effect, named at the first
+        step, on which any second name is false (``calibrate_chamber --later``). The first step's are calibrated
+        on records without an effect, and a later step's base has already taken the effect's structure out:
+        what is left is smaller, so the same fraction of it is less (series_resistance 2903 got a false second
+        name, a gain on w, at 30.6 % against the alone threshold's 29.9 %, BIC +8.6). A threshold file without
+        them (the Windkessel's) keeps the first step's at every step; an absent held-out-alone one shuts that
+        test (infinite)."""
+        t = self.threshold
+        gated = float(t["heldout_improvement"])
+        alone = float(t.get("heldout_improvement_alone", np.inf))
+        if step > 1:
+            gated = float(t.get("heldout_improvement_later", gated))
+            alone = float(t.get("heldout_improvement_alone_later", alone))
+        return gated, alone
 
     def _mark_alone(self, cmp: dict) -> None:
         """``named_on_heldout_alone``: significant, and only through ``passes_alone`` (the BIC does not support it)."""
         cmp.pop("named_on_heldout_alone", None)
         if cmp["significant"] and not passes_naming_tests(
                 cmp["heldout_improvement"], cmp["heldout_improvement_raw"], cmp["delta_bic"],
-                self.threshold["heldout_improvement"], (cmp.get("side_evidence") or {}).get("verdict"),
+                self.thresholds_at(cmp["step"])[0], (cmp.get("side_evidence") or {}).get("verdict"),
                 cmp["heldout_improvement_raw_se"]):
             cmp["named_on_heldout_alone"] = True
 
@@ -377,9 +394,9 @@ class Engine:
             return
         cmp["side_evidence"] = ev
         raw, raw_se = cmp["heldout_improvement_raw"], cmp["heldout_improvement_raw_se"]
-        cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], raw, cmp["delta_bic"],
-                                                 self.threshold["heldout_improvement"], ev["verdict"], raw_se,
-                                                 self._threshold_alone())
+        gated, alone = self.thresholds_at(cmp["step"])
+        cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], raw, cmp["delta_bic"], gated,
+                                                 ev["verdict"], raw_se, alone)
         if cmp["significant"] and not passes_raw_test(raw, raw_se):
             cmp["raw_test_waived"] = True
         self._mark_alone(cmp)
@@ -403,7 +420,8 @@ class Engine:
             fits = self._map(lambda a: self.fit(named + [a], start=current.theta), remaining)
             basis = self.profile_basis(current) if self.nominal.profile_heldout else None
             basis_fit = current
-            rows = [(a, cand, self.compare(current, cand, basis)) for a, cand in zip(remaining, fits)]
+            rows = [(a, cand, self.compare(current, cand, basis, step=len(named) + 1))
+                    for a, cand in zip(remaining, fits)]
             rows.sort(key=lambda r: -r[2]["heldout_improvement"])
             for _a, cand, cmp in rows:
                 self._side_evidence(current, cand, cmp)
@@ -744,8 +762,11 @@ def load_threshold(nominal: NominalModel) -> dict:
             out = {"heldout_improvement": float(data["heldout_improvement"]),
                    "unexplained_chi2": float(data["unexplained_chi2"]), "calibrated": True,
                    "how": data.get("how", ""), "file": path.name}
-            if "heldout_improvement_alone" in data:
-                out["heldout_improvement_alone"] = float(data["heldout_improvement_alone"])
+            for key in ("heldout_improvement_alone", "heldout_improvement_later", "heldout_improvement_alone_later"):
+                if key in data:
+                    out[key] = float(data[key])
+            if "how_later" in data:
+                out["how_later"] = data["how_later"]
             return out
     return dict(DEFAULT_THRESHOLD, calibrated=False, how="not calibrated: fallback values")
 

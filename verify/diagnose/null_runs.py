@@ -40,9 +40,24 @@ def null_row(seed: int, d: Diagnosis, n_candidates: int) -> dict:
     """One no-effect record's first-step statistics, from an engine run with infinite thresholds:
     the best family by held-out improvement, the best of those that pass the other tests, and the best of
     those the held-out-alone test's raw test lets through (fractions)."""
-    ranked = d.ranking[:n_candidates]
+    return {"seed": seed, **_best_of(d.ranking[:n_candidates])}
+
+
+def later_row(seed: int, effect: str, d: Diagnosis) -> dict | None:
+    """One record's second-step statistics (``null_row``'s, of the forward search's second step), where the
+    record holds exactly one effect, ``effect``, and the first step named it: every second name is then false.
+    From an engine run with the first step's thresholds and infinite later ones; None where the first step
+    named another family or nothing (its second step is no test of a false second name)."""
+    steps = d.steps
+    if (len(steps) < 2 or steps[0]["added"] is None or steps[0]["added"].split("[")[0] != effect
+            or not steps[1]["ranking"]):
+        return None
+    return {"seed": seed, "effect": effect, "first": steps[0]["added"], **_best_of(steps[1]["ranking"])}
+
+
+def _best_of(ranked: Sequence[dict]) -> dict:
     best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
-    out = {"seed": seed, "best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100}
+    out = {"best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100}
     for tag, test in (("gated", would_pass_other_tests), ("alone", would_pass_alone)):
         kept = [r for r in ranked if test(r)]
         top = max(kept, key=lambda r: r["heldout_improvement_pct"]) if kept else None
@@ -81,3 +96,28 @@ def null_summary(rows: Sequence[dict], floor: float, margin: float) -> str:
             f"held-out tests: {100 * gated:.2f} % ({n_gated} of {len(rows)} records had such a family); by any "
             f"family: {100 * imps.max():.2f} % (median {100 * np.median(imps):.2f} %); threshold = "
             f"max({floor:.0%}, {margin:g} x the first) = {100 * gated_threshold(rows, floor, margin):.2f} %.")
+
+
+def later_thresholds(rows: Sequence[dict], first: tuple[float, float], margin: float) -> tuple[float, float]:
+    """The later steps' gated and held-out-alone thresholds (``engine.Engine.thresholds_at``): ``margin`` x the
+    largest second-step improvement bought on records with one effect by a family that passed the other tests
+    (and, for the alone one, that the raw test let through), never below the first step's (``first``), and the
+    alone one never below the gated one."""
+    gated = max(first[0], margin * max((r["best_gated_improvement"] for r in rows), default=0.0))
+    alone = max(gated, first[1], margin * max((r["best_alone_improvement"] for r in rows), default=0.0))
+    return gated, alone
+
+
+def later_summary(rows: Sequence[dict], first: tuple[float, float], margin: float) -> str:
+    """The later thresholds' sentence for a calibration's ``how``."""
+    gated, alone = later_thresholds(rows, first, margin)
+    parts = []
+    for tag in ("gated", "alone"):
+        top = max(rows, key=lambda r: r[f"best_{tag}_improvement"]) if rows else None
+        what = (f"{100 * top[f'best_{tag}_improvement']:.2f} % ({top[f'best_{tag}_family']} on "
+                f"{top['effect']}, seed {top['seed']})" if top and top[f"best_{tag}_family"] else "none")
+        parts.append(what)
+    return (f"Later steps: on {len(rows)} records with one effect that the first step named, the largest "
+            f"second-step improvement of a family that passed the other tests was {parts[0]}, and of one the "
+            f"raw test let through, whatever the BIC, {parts[1]}; later thresholds = max(the first step's, "
+            f"{margin:g} x those) = {100 * gated:.2f} % and {100 * alone:.2f} %.")

@@ -155,6 +155,10 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
                     "and a raw held-out error not worse" if thr.get("heldout_improvement_alone") is not None
                     and np.isfinite(thr["heldout_improvement_alone"]) else "")
                  + f". {html.escape(thr.get('how', ''))}</p>")
+    if thr.get("heldout_improvement_later") is not None:
+        parts.append(f"<p>At the forward search's later steps: above {_pct(thr['heldout_improvement_later'])}, and "
+                     f"{_pct(thr.get('heldout_improvement_alone_later'))} for the held-out test alone. "
+                     f"{html.escape(thr.get('how_later', ''))}</p>")
     rows = []
     for c in ch:
         u = d["fit"]["units"][c]
