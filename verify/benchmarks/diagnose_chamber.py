@@ -145,8 +145,9 @@ def compact_ranking(ranking: list[dict] | None) -> list[dict] | None:
 ROW_KEYS = ("effect", "seed", "named", "correct", "size_rel_noise", "param_ok")
 
 
-def read_log(path: str | Path) -> list[dict]:
-    """The rows of a case log (one JSON object per line); a bad line is an error naming file and line."""
+def read_log(path: str | Path, keys: Sequence[str] = ROW_KEYS) -> list[dict]:
+    """The rows of a case log (one JSON object per line, each with ``keys``); a bad line is an error naming file
+    and line."""
     import json
 
     from ref.errors import KitError
@@ -161,9 +162,9 @@ def read_log(path: str | Path) -> list[dict]:
             except json.JSONDecodeError as exc:
                 raise KitError(f"not a JSON line: {exc.msg}", file=str(path), row=i,
                                value=line.strip()[:60]) from exc
-            missing = [k for k in ROW_KEYS if not isinstance(row, dict) or k not in row]
+            missing = [k for k in keys if not isinstance(row, dict) or k not in row]
             if missing:
-                raise KitError(f"missing from the case row (a row needs {', '.join(ROW_KEYS)})", file=str(path),
+                raise KitError(f"missing from the case row (a row needs {', '.join(keys)})", file=str(path),
                                row=i, field=missing[0])
             rows.append(row)
     return rows
