@@ -181,3 +181,32 @@ def test_section_pairs_the_beat_floor_experiment_with_each_committed_sample(tmp_
     # the re-sized records a closed-loop recalibration leaves above the noise, smallest first
     assert ("Of the 3 re-sized records, 2 leave more than the noise after a closed-loop recalibration (the "
             "synth&#x27;s refit, 1.30-2.10 x noise: orifice_law 30, orifice_law 1).") in html
+
+
+def test_section_states_the_later_steps_thresholds_and_scores_committed_pairs(tmp_path, monkeypatch):
+    """The forward search past its first step: the later thresholds, the one-effect records still named with
+    more than one family, and the two-effect cases of a committed chamber_pairs log."""
+    from verify.benchmarks import chamber_pairs as cp
+    import verify.diagnose.engine as engine
+
+    rows = [bench_row("air_leak", 1), bench_row("series_resistance", 2), bench_row("none", 3)]
+    rows[1]["effects"] = ["series_resistance", "sensor_gain_offset"]
+    (tmp_path / "chamber.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (tmp_path / "chamber.json").write_text(json.dumps({"setup": "s", "commit": "c", "date": "d", "machine": "m"}))
+    truth = {"seed": 70000, "effects": ["air_leak", "trapped_air"], "sized": [True, True],
+             "planted": [{"effect": "air_leak", "parameters": {"leak_C_m3_per_s_Pa": 1e-10}, "size_rel_noise": 0.5},
+                         {"effect": "trapped_air", "parameters": {"V_b0_m3": 1e-6}, "size_rel_noise": 0.4}]}
+    pair = cp.pair_row(truth, "air_leak", ["air_leak", "channel_skew"], {}, [], 30.0, 60.0)
+    (tmp_path / "chamber_pairs.jsonl").write_text(json.dumps(pair) + "\n")
+    (tmp_path / "chamber_pairs.json").write_text(json.dumps({"setup": "1 pair", "commit": "p1", "date": "d2"}))
+    thr = {"heldout_improvement": 0.05, "heldout_improvement_alone": 0.3, "heldout_improvement_later": 0.2,
+           "heldout_improvement_alone_later": 0.45, "how_later": "calibrated so", "unexplained_chi2": 3.0}
+    monkeypatch.setattr(engine, "load_threshold", lambda nominal: thr)
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "20.0 % (and 45.0 % for the held-out test alone), where the first name needs 5.0 % (and 30.0 %)" in html
+    assert "calibrated so" in html and "more than one family: 1 of 2 (series_resistance 2 as series_resistance + " \
+        "sensor_gain_offset)" in html
+    assert "run on commit p1, d2" in html and "both planted families named in 0/1" in html
+    assert "air_leak + trapped_air (seed 70000): air_leak + channel_skew" in html
+    assert "cases with a name that was not planted 1/1" in html

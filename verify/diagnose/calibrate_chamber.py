@@ -91,7 +91,7 @@ def add_later(n: int, duration_s: float) -> str:
     gated, alone = later_thresholds(rows, pair, MARGIN)
     how = (f"{n} synthetic bench recordings of {duration_s:g} s with one effect (verify.synth seeds "
            f"{LATER_SEED0}-{LATER_SEED0 + n - 1}, the families in turn), diagnosed with the first step's thresholds "
-           f"and none at later steps; {later_summary(rows, pair, MARGIN)}")
+           f"and none at later steps. {later_summary(rows, pair, MARGIN)}")
     data.update(heldout_improvement_later=gated, heldout_improvement_alone_later=alone, how_later=how,
                 later_runs=rows, seconds_later=round(time.time() - t0, 1))
     write_json(path, data)

@@ -109,15 +109,15 @@ def later_thresholds(rows: Sequence[dict], first: tuple[float, float], margin: f
 
 
 def later_summary(rows: Sequence[dict], first: tuple[float, float], margin: float) -> str:
-    """The later thresholds' sentence for a calibration's ``how``."""
+    """The later thresholds' sentences for a calibration's ``how_later``."""
     gated, alone = later_thresholds(rows, first, margin)
     parts = []
     for tag in ("gated", "alone"):
         top = max(rows, key=lambda r: r[f"best_{tag}_improvement"]) if rows else None
-        what = (f"{100 * top[f'best_{tag}_improvement']:.2f} % ({top[f'best_{tag}_family']} on "
-                f"{top['effect']}, seed {top['seed']})" if top and top[f"best_{tag}_family"] else "none")
-        parts.append(what)
-    return (f"Later steps: on {len(rows)} records with one effect that the first step named, the largest "
-            f"second-step improvement of a family that passed the other tests was {parts[0]}, and of one the "
-            f"raw test let through, whatever the BIC, {parts[1]}; later thresholds = max(the first step's, "
-            f"{margin:g} x those) = {100 * gated:.2f} % and {100 * alone:.2f} %.")
+        parts.append(f"{100 * top[f'best_{tag}_improvement']:.2f} % ({top[f'best_{tag}_family']} after "
+                     f"{top['effect']}, seed {top['seed']})"
+                     if top and top[f"best_{tag}_family"] and top[f"best_{tag}_improvement"] > 0 else "none")
+    return (f"On the {len(rows)} records whose first step named their effect, the largest positive second-step "
+            f"improvement of a family that passed the other tests was {parts[0]}, and of one the raw test let "
+            f"through whatever the BIC {parts[1]}. Later thresholds = max(the first step's, {margin:g} x those) = "
+            f"{100 * gated:.2f} % and {100 * alone:.2f} %.")

@@ -123,7 +123,7 @@ def build(ctx) -> str:
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
     return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(logs)
-            + _history(logs) + _pump_experiment(logs) + _beat_floor_experiment(logs) + fig)
+            + _later_steps(logs) + _history(logs) + _pump_experiment(logs) + _beat_floor_experiment(logs) + fig)
 
 
 def _committed_logs() -> Callable[[str], list[dict]]:
@@ -168,6 +168,54 @@ def _replicate(logs: Callable[[str], list[dict]]) -> str:
                    f"{_frac(rs, False)}, recordings without an effect answered <code>none</code> in "
                    f"{_frac(rs, True)}. Missed: {html.escape(missed)}.{pooled} "
                    f"{html.escape(meta.get('note', ''))}</p>")
+    return "".join(out)
+
+
+SAMPLES = ("chamber.jsonl",) + tuple(f"{stem}.jsonl" for stem, _h in REPLICATES)
+
+
+def _later_steps(logs: Callable[[str], list[dict]]) -> str:
+    """The forward search past its first step: the later steps' own thresholds (``Engine.thresholds_at``), the
+    committed one-effect records that still carry more than one name, and the two-effect cases
+    (``verify.benchmarks.chamber_pairs``) where committed."""
+    from verify.benchmarks.chamber_pairs import COMMITTED, read_log, score
+    from verify.diagnose.engine import load_threshold
+    from verify.diagnose.nominal.chamber import Chamber
+
+    thr = load_threshold(Chamber())
+    out = []
+    if "heldout_improvement_later" in thr:
+        every = [r for f in SAMPLES for r in logs(f) if r["effect"] != "none"]
+        extra = [r for r in every if len([e for e in r["effects"] if e != "unexplained"]) > 1]
+        listed = ", ".join(f"{r['effect']} {r['seed']} as {' + '.join(r['effects'])}" for r in extra) or "none"
+        out.append(f"<p><strong>The forward search's later steps</strong> are judged on their own thresholds, "
+                   f"{100 * thr['heldout_improvement_later']:.1f} % (and "
+                   f"{100 * thr['heldout_improvement_alone_later']:.1f} % for the held-out test alone), where the "
+                   f"first name needs {100 * thr['heldout_improvement']:.1f} % (and "
+                   f"{100 * thr.get('heldout_improvement_alone', float('inf')):.1f} %). "
+                   f"{html.escape(thr.get('how_later', ''))} One-effect records of the committed samples named with "
+                   f"more than one family: {len(extra)} of {len(every)} ({html.escape(listed)}).</p>")
+    log = RESULTS / COMMITTED.name
+    meta_path = log.with_suffix(".json")
+    if log.exists() and meta_path.exists():
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        rows = read_log(log)
+        sc = score(rows)
+
+        def fr(key: str) -> str:
+            v = sc[key]
+            ci = "" if v["ci95"] is None else f" ({v['ci95'][0]:.2f}-{v['ci95'][1]:.2f})"
+            return f"{v['k']}/{v['n']}{ci}"
+
+        cases = "; ".join(f"{' + '.join(r['planted'])} (seed {r['seed']}): {' + '.join(r['effects']) or 'none'}"
+                          for r in rows)
+        out.append(f"<p><strong>Two concealed effects in one recording</strong> ({html.escape(meta['setup'])}; run "
+                   f"on commit {html.escape(meta['commit'])}, {html.escape(meta['date'])}): both planted families "
+                   f"named in {fr('chamber_pairs_both_named')} cases, the first name a planted one in "
+                   f"{fr('chamber_pairs_first_planted')}, planted effects named {fr('chamber_pairs_effects_named')}, "
+                   f"cases with a name that was not planted {fr('chamber_pairs_with_false_name')}, and of the named "
+                   f"effects {fr('chamber_pairs_param_within_20pct')} with the parameter within 20 %. "
+                   f"Planted -&gt; named: {html.escape(cases)}. {html.escape(meta.get('note', ''))}</p>")
     return "".join(out)
 
 
