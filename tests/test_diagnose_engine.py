@@ -550,6 +550,10 @@ def test_the_forward_search_judges_each_later_step_on_the_later_thresholds():
                                             heldout_improvement_alone_later=np.inf)).run()
     assert shut.effects == ["series_resistance"] and shut.steps[1]["added"] is None
     assert not any(r["significant"] for r in shut.steps[1]["ranking"])
+    from verify.diagnose.report_page import fragment
+
+    assert ("At the forward search's later steps: above infinity (shut), and infinity (shut) for the held-out test "
+            "alone.") in fragment(shut, "")
     opened = Engine(NOM, data, threshold=dict(first, heldout_improvement_later=-np.inf,
                                               heldout_improvement_alone_later=-np.inf)).run()
     assert opened.effect == "series_resistance"

@@ -155,7 +155,7 @@ def test_a_pair_plants_two_effects_the_first_sized_as_it_is_alone():
     """synthesize_pair: the first effect takes synthesize's own draws (the same operating point, plant, noise and
     size when no redraw is needed), the second its own; both are planted, so the recording is the single
     effect's plus what the second adds, and the truth names both."""
-    from verify.synth import synthesize_pair
+    from verify.synth import replay_truth, synthesize_pair
 
     one = synthesize("series_resistance", 4, DUR)
     two = synthesize_pair("series_resistance", "sensor_gain_offset", 4, DUR)
@@ -169,6 +169,7 @@ def test_a_pair_plants_two_effects_the_first_sized_as_it_is_alone():
     ch = second["parameters"]["channel"]
     diff = two.recording[ch].to_numpy() - one.recording[ch].to_numpy()
     assert np.any(diff != 0.0)  # the gain is planted too
+    assert replay_truth(t).equals(two.recording)  # the truth alone gives both effects back
 
 
 @pytest.mark.parametrize("pair,field", [(("air_leak", "air_leak"), "air_leak, air_leak"), (("none", "air_leak"), "none"),

@@ -655,16 +655,17 @@ def slot_value(truth: dict) -> float:
 
 
 def replay_truth(truth: dict, *, effect: bool = True, noise: bool = True, bench: Bench = BENCH) -> pd.DataFrame:
-    """The recording a ``synthesize`` truth describes, run again from it: with its planted effect or without
-    it (``effect``), with the sensor and DAQ noise or noiseless (``noise``); the same plant, operating point,
-    seed and logger. With both true it is the synthesised recording, bit for bit (a test holds it to that).
-    For analyses of a benchmark case (``verify.benchmarks.chamber_visible``), never for a recording a diagnosis
-    is scored on."""
+    """The recording a ``synthesize`` (or ``synthesize_pair``) truth describes, run again from it: with its
+    planted effects or without them (``effect``), with the sensor and DAQ noise or noiseless (``noise``); the
+    same plant, operating point, seed and logger. With both true it is the synthesised recording, bit for bit
+    (a test holds it to that). For analyses of a benchmark case (``verify.benchmarks.chamber_visible``), never
+    for a recording a diagnosis is scored on."""
     op = truth["operating"]
     true_bench = _true_bench_of(bench, op, truth["perturbed"]["factors"], truth.get("logger_input_noise", True))
     aug = np.zeros(N_AUG)
     if effect and truth["effect"] != "none":
-        aug[int(truth["slot"])] = slot_value(truth)
+        for one in truth.get("planted", [truth]):  # a pair's truth keeps each effect's entries under planted
+            aug[int(one["slot"])] = slot_value(one)
     run = _run(true_bench, op, float(truth["duration_s"]), int(truth["seed"]), aug, noise=noise)
     return run.recording(add_noise=noise)
 

@@ -60,12 +60,12 @@ def diagnose_pair(first: str, second: str, seed: int, duration_s: float) -> dict
 def pair_row(truth: dict, effect: str, effects: Sequence[str], final: dict, steps: list, timing_s: float,
              duration_s: float) -> dict:
     """A case's row: what was planted (each with its size and whether the diagnosis's final fit has its
-    parameter within 20 %), what was named, and the three scores."""
+    parameter within 20 %), what was named, and the case's scores."""
+    from types import SimpleNamespace
+
     from verify.benchmarks.diagnose_chamber import _param_ok
 
-    class _D:  # _param_ok reads the final parameter table of a diagnosis
-        parameters = {"final": final}
-
+    diag = SimpleNamespace(parameters={"final": final})  # what _param_ok reads of a diagnosis
     planted = truth["effects"]
     named = [e for e in effects if e != "unexplained"]
     per = []
@@ -73,7 +73,7 @@ def pair_row(truth: dict, effect: str, effects: Sequence[str], final: dict, step
         one = {"effect": p["effect"], "parameters": p["parameters"]}
         per.append({"effect": p["effect"], "parameters": p["parameters"], "size_rel_noise": p["size_rel_noise"],
                     "footprint_rel_noise_refit": p.get("footprint_rel_noise_refit"),
-                    "named": p["effect"] in named, "param_ok": _param_ok(_D, one) if p["effect"] in named else None})
+                    "named": p["effect"] in named, "param_ok": _param_ok(diag, one) if p["effect"] in named else None})
     return {"seed": truth["seed"], "planted": planted, "duration_s": duration_s, "effect": effect,
             "effects": list(effects), "both_named": all(e in named for e in planted),
             "first_planted": effect in planted, "false_names": [e for e in named if e not in planted],

@@ -14,7 +14,7 @@ ORDER = 61
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("synth", help="make a synthetic bench recording with one concealed effect (or none)")
+    p = sub.add_parser("synth", help="make a synthetic bench recording with one concealed effect (or none, or two)")
     p.add_argument("--effect", required=True, metavar="NAME", action="append",
                    help="effect family of effects.md, or 'none'; given twice, two different families planted together")
     p.add_argument("--seed", type=int, default=0, help="seed of operating conditions, parameters and noise")

@@ -155,7 +155,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
                     "and a raw held-out error not worse" if thr.get("heldout_improvement_alone") is not None
                     and np.isfinite(thr["heldout_improvement_alone"]) else "")
                  + f". {html.escape(thr.get('how', ''))}</p>")
-    if thr.get("heldout_improvement_later") is not None:
+    if "heldout_improvement_later" in thr:  # null (infinite) shuts a later step
         parts.append(f"<p>At the forward search's later steps: above {_pct(thr['heldout_improvement_later'])}, and "
                      f"{_pct(thr.get('heldout_improvement_alone_later'))} for the held-out test alone. "
                      f"{html.escape(thr.get('how_later', ''))}</p>")
