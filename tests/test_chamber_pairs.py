@@ -60,3 +60,14 @@ def test_a_bad_log_line_is_an_error_naming_the_file_and_line(tmp_path, capsys):
     assert cp.main(["--score", str(log)]) == 0
     assert json.loads(capsys.readouterr().out)["chamber_pairs_cases"] == 1
     assert cp.main([]) == 2 and "give OUT" in capsys.readouterr().err
+
+
+def test_a_run_given_a_log_that_holds_its_cases_resumes_it_without_diagnosing(tmp_path, monkeypatch):
+    cases = cp.pair_cases(2)
+    rows = [cp.pair_row(_truth(a, b, s), a, [a], {}, [], 1.0, 60.0) for a, b, s in cases]
+    log = tmp_path / "pairs.jsonl"
+    log.write_text("".join(json.dumps(r) + "\n" for r in reversed(rows)))
+    monkeypatch.setattr(cp, "diagnose_pair", lambda *a: pytest.fail("a logged case was diagnosed again"))
+    got = cp.run_logged(cases, 60.0, str(log), workers=2)
+    assert [r["seed"] for r in got] == [s for *_, s in cases]  # in case order, whatever the log's
+    assert log.read_text().count("\n") == 2  # nothing appended
