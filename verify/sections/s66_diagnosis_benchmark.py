@@ -203,9 +203,7 @@ def _later_steps(logs: Callable[[str], list[dict]]) -> str:
         sc = score(rows)
 
         def fr(key: str) -> str:
-            v = sc[key]
-            ci = "" if v["ci95"] is None else f" ({v['ci95'][0]:.2f}-{v['ci95'][1]:.2f})"
-            return f"{v['k']}/{v['n']}{ci}"
+            return _k_of_n(sc[key]["k"], sc[key]["n"])
 
         cases = "; ".join(f"{' + '.join(r['planted'])} (seed {r['seed']}): {' + '.join(r['effects']) or 'none'}"
                           for r in rows)
@@ -221,12 +219,16 @@ def _later_steps(logs: Callable[[str], list[dict]]) -> str:
 
 def _frac(rs: list[dict], none: bool) -> str:
     """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
+    sel = [r for r in rs if (r["effect"] == "none") == none]
+    return _k_of_n(sum(bool(r["correct"]) for r in sel), len(sel))
+
+
+def _k_of_n(k: int, n: int) -> str:
+    """``k/n`` with its 95 % Wilson interval (none for n = 0)."""
     from verify.benchmarks.diagnose_chamber import wilson_ci95
 
-    sel = [r for r in rs if (r["effect"] == "none") == none]
-    k = sum(bool(r["correct"]) for r in sel)
-    ci = wilson_ci95(k, len(sel))
-    return f"{k}/{len(sel)}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
+    ci = wilson_ci95(k, n)
+    return f"{k}/{n}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
 
 
 def _pump_experiment(logs: Callable[[str], list[dict]]) -> str:
