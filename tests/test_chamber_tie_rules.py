@@ -35,6 +35,31 @@ def test_the_engine_rule_gives_back_every_committed_first_name():
         assert (key.split("[")[0] if key else r["named"]) == r["named"]
 
 
+def test_every_committed_first_step_ranking_is_judged_on_the_committed_thresholds():
+    """Each logged candidate's ``significant`` is the naming tests (``engine.passes_naming_tests``) at the
+    first step's thresholds of thresholds/chamber.json: a recalibration that moves them leaves no committed row
+    holding a decision the engine no longer makes (session 20 re-ran the seven that did)."""
+    from verify.benchmarks.chamber_replicate import COMMITTED as REPLICATE
+    from verify.benchmarks.diagnose_chamber import read_log
+    from verify.diagnose.engine import load_threshold, passes_naming_tests
+    from verify.diagnose.nominal.chamber import Chamber
+
+    thr = load_threshold(Chamber())
+    gated, alone = 100 * thr["heldout_improvement"], 100 * thr["heldout_improvement_alone"]
+    assert thr["calibrated"] and gated > 5.0  # session 20's 46-record calibration, above the 5 % floor
+    rows = read_log(tr.COMMITTED) + read_log(REPLICATE) + read_log(REPLICATE.with_name("chamber_replicate2.jsonl"))
+    assert len(rows) == 85 + 35 + 20  # benchmark, replicate and second replicate, no-effect cases included
+    near = 0
+    for r in rows:
+        for x in r["ranking"]:
+            ok = passes_naming_tests(x["heldout_improvement_pct"], x["heldout_improvement_raw_pct"], x["delta_bic"],
+                                     gated, (x.get("side_evidence") or {}).get("verdict"),
+                                     x.get("heldout_improvement_raw_se_pct", 0.0), alone)
+            assert ok == x["significant"], (r["effect"], r["seed"], x["key"])
+            near += 5.0 < x["heldout_improvement_pct"] <= gated and x["delta_bic"] < 0
+    assert near >= 5  # rows the threshold's move decides are among them, so the check can tell the two apart
+
+
 def test_pick_among_tied_engine_rule_bic_decisive_then_effects_order_lowest_bic_and_support():
     cmp = {"sensor_lag[p_air_mmHg]": _cand("sensor_lag[p_air_mmHg]", -21.0),
            "channel_skew[p_air_mmHg]": _cand("channel_skew[p_air_mmHg]", -20.0),

@@ -493,6 +493,21 @@ def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_nul
     assert (j["heldout_improvement_later"], j["heldout_improvement_alone_later"]) == pytest.approx(pair, rel=1e-12)
     assert f"= {100 * pair[0]:.2f} % and {100 * pair[1]:.2f} %." in j["how_later"]
     assert "heldout_improvement_later" not in json.loads((THRESHOLD_DIR / "windkessel2.json").read_text())
+    # the seeds of both: the ranges each states, holding every run's seed (a later one planting its turn's family)
+    ranges = j["null_seeds"]
+    assert f"seeds {', '.join(f'{a}-{b}' for a, b in ranges)}:" in j["how"]
+    assert j["how"].startswith(f"{sum(b - a + 1 for a, b in ranges)} synthetic bench recordings of "
+                               f"{j['null_duration_s']:g} s without any effect")
+    assert all(any(a <= r["seed"] <= b for a, b in ranges) for r in j["null_runs"])
+    assert len(j["null_runs"]) == sum(b - a + 1 for a, b in ranges)  # every no-effect record is a run
+    ranges = j["later_seeds"]
+    assert f"seeds {', '.join(f'{a}-{b}' for a, b in ranges)}, the families" in j["how_later"]
+    assert j["how_later"].startswith(f"{sum(b - a + 1 for a, b in ranges)} synthetic bench recordings of "
+                                     f"{j['later_duration_s']:g} s with one effect")
+    from verify.synth import FAMILIES
+    for r in later:
+        assert any(a <= r["seed"] <= b for a, b in ranges)
+        assert r["effect"] == list(FAMILIES)[(r["seed"] - calibrate_chamber.LATER_SEED0) % len(FAMILIES)]
 
 
 def test_a_later_step_has_its_own_thresholds_and_without_them_keeps_the_first_step_s():
@@ -534,6 +549,102 @@ def test_a_false_second_name_calibration_counts_only_records_whose_first_step_na
     assert later_thresholds([], (0.05, 0.2987), margin=1.25) == (0.05, 0.2987)
     low = dict(row, best_gated_improvement=0.01, best_alone_improvement=0.02)
     assert later_thresholds([low], (0.05, 0.2987), margin=1.25) == (0.05, 0.2987)
+
+
+def test_an_extended_later_calibration_diagnoses_from_the_next_seed_and_calibrates_on_old_and_new_runs(
+        tmp_path, monkeypatch, capsys):
+    """calibrate_chamber --later N --extend: N records after the committed ``later_seeds``, the old runs kept,
+    the thresholds the rule on all of them; a file without later runs is refused, naming the field, unchanged."""
+    import json
+
+    from verify.diagnose import calibrate_chamber as cc
+
+    first = {"heldout_improvement": 0.05, "heldout_improvement_alone": 0.30, "unexplained_chi2": 3.0}
+    old_row = {"seed": 60003, "effect": "air_leak", "first": "air_leak", "best_family": "x",
+               "best_improvement": 0.1, "best_gated_family": None, "best_gated_improvement": 0.0,
+               "best_alone_family": "x", "best_alone_improvement": 0.1}
+    new_row = dict(old_row, seed=60031, best_gated_family="sensor_lag[w_mm]", best_gated_improvement=0.08)
+    (tmp_path / "chamber.json").write_text(json.dumps(dict(
+        first, how="h", later_runs=[old_row], later_seeds=[[60000, 60029]], later_diagnosed_at=[[0.04, 0.25]],
+        later_duration_s=60.0, seconds_later=10.0)))
+    asked = []
+
+    def fake(n, duration_s, thr, seed0):
+        asked.append((n, duration_s, seed0))
+        return [new_row]
+
+    monkeypatch.setattr(cc, "THRESHOLD_DIR", tmp_path)
+    monkeypatch.setattr(cc, "later_statistics", fake)
+    assert cc.main(["--later", "5", "--extend", "--duration", "60"]) == 0
+    j = json.loads((tmp_path / "chamber.json").read_text())
+    assert asked == [(5, 60.0, 60030)]
+    assert j["later_runs"] == [old_row, new_row] and j["later_seeds"] == [[60000, 60029], [60030, 60034]]
+    assert j["later_diagnosed_at"] == [[0.04, 0.25], [0.05, 0.30]]  # each range's first-step thresholds, stated
+    assert "(60000-60029 at 4.00 % and 25.00 %; 60030-60034 at 5.00 % and 30.00 %)" in j["how_later"]
+    assert j["heldout_improvement_later"] == pytest.approx(1.25 * 0.08)  # the new run's gated name sets it
+    assert j["heldout_improvement_alone_later"] == pytest.approx(0.30)   # 1.25 x 0.1 is below the first step's
+    assert "35 synthetic bench recordings of 60 s with one effect (verify.synth seeds 60000-60029, 60030-60034" \
+        in j["how_later"] and j["seconds_later"] >= 10.0
+    # nothing to extend: exit 2 naming the file and field, the file as it was
+    (tmp_path / "chamber.json").write_text(json.dumps(dict(first, how="h")))
+    before = (tmp_path / "chamber.json").read_bytes()
+    assert cc.main(["--later", "5", "--extend"]) == 2
+    err = capsys.readouterr().err
+    assert "chamber.json" in err and "field 'later_seeds'" in err and "nothing to extend" in err
+    assert (tmp_path / "chamber.json").read_bytes() == before and len(asked) == 1
+
+
+def test_an_extended_first_step_calibration_keeps_the_later_runs_and_sets_their_thresholds_on_its_floor(
+        tmp_path, monkeypatch, capsys):
+    """calibrate_chamber --n N --extend: N no-effect records after ``null_seeds``, the thresholds the rule on old
+    and new runs; the later steps' runs are kept and their thresholds set again, the new first step's the floor."""
+    import json
+
+    from verify.diagnose import calibrate_chamber as cc
+
+    def null(seed, gated, alone):
+        return {"seed": seed, "best_family": "x", "best_improvement": alone, "best_gated_family": "y" if gated else None,
+                "best_gated_improvement": gated, "best_alone_family": "x", "best_alone_improvement": alone,
+                "chi2_nominal": 20.0, "chi2_final_profiled": 1.5}
+
+    later_run = {"seed": 60001, "effect": "gas_polytropic", "first": "gas_polytropic", "best_family": "g",
+                 "best_improvement": 0.2718, "best_gated_family": "h", "best_gated_improvement": 0.045,
+                 "best_alone_family": "g", "best_alone_improvement": 0.2718}
+    later = {"heldout_improvement_later": 0.05625, "heldout_improvement_alone_later": 0.33975, "how_later": "l",
+             "later_runs": [later_run], "later_seeds": [[60000, 60029]], "later_diagnosed_at": [[0.05, 0.29875]],
+             "later_duration_s": 60.0, "seconds_later": 5.0}
+    old = dict(nominal="chamber", heldout_improvement=0.05, heldout_improvement_alone=1.25 * 0.239,
+               unexplained_chi2=3.0, how="h", null_runs=[null(5000, 0.0, 0.239)], null_seeds=[[5000, 5015]],
+               null_duration_s=60.0, seconds=100.0, **later)
+    monkeypatch.setattr(cc, "THRESHOLD_DIR", tmp_path)
+    asked = []
+    for new_run, moved in ((null(5016, 0.0, 0.20), False), (null(5016, 0.08, 0.20), True)):
+        (tmp_path / "chamber.json").write_text(json.dumps(old))
+        monkeypatch.setattr(cc, "null_statistics", lambda n, d, seed0, r=new_run: asked.append(seed0) or [r])
+        assert cc.main(["--n", "30", "--extend", "--duration", "60"]) == 0
+        j = json.loads((tmp_path / "chamber.json").read_text())
+        assert j["null_seeds"] == [[5000, 5015], [5016, 5045]] and [r["seed"] for r in j["null_runs"]] == [5000, 5016]
+        assert j["how"].startswith("46 synthetic bench recordings of 60 s without any effect (verify.synth seeds "
+                                   "5000-5015, 5016-5045:")
+        assert j["heldout_improvement"] == pytest.approx(1.25 * 0.08 if moved else 0.05)
+        # the later runs kept as they were, their thresholds set again with the first step's as the floor
+        assert all(j[k] == later[k] for k in ("later_runs", "later_seeds", "later_diagnosed_at", "seconds_later"))
+        assert j["heldout_improvement_later"] == pytest.approx(1.25 * 0.08 if moved else 1.25 * 0.045)
+        assert j["heldout_improvement_alone_later"] == pytest.approx(1.25 * 0.2718)
+        assert j["how_later"].startswith("30 synthetic bench recordings of 60 s with one effect (verify.synth "
+                                         "seeds 60000-60029, the families in turn), diagnosed with the first "
+                                         "step's thresholds of their day (60000-60029 at 5.00 % and 29.88 %)")
+    assert asked == [5016, 5016]
+    # later runs whose file does not say what they were run at are dropped, and the text says so
+    (tmp_path / "chamber.json").write_text(json.dumps({k: v for k, v in old.items() if k != "later_diagnosed_at"}))
+    assert cc.main(["--n", "30", "--extend", "--duration", "60"]) == 0
+    j = json.loads((tmp_path / "chamber.json").read_text())
+    assert "later_runs" not in j and "The later steps' thresholds were dropped" in j["how"]
+    # records of another length are not one calibration: refused, naming the field, the file as it was
+    before = (tmp_path / "chamber.json").read_bytes()
+    assert cc.main(["--n", "30", "--extend", "--duration", "30"]) == 2
+    assert "field 'null_duration_s'" in capsys.readouterr().err
+    assert (tmp_path / "chamber.json").read_bytes() == before and len(asked) == 3
 
 
 def test_the_forward_search_judges_each_later_step_on_the_later_thresholds():

@@ -4,7 +4,10 @@
 thresholds/chamber.json; `--later N` adds to it the later forward-search steps' thresholds, calibrated on N
 recordings WITH one effect (seeds 60000+, the families in turn), keeping the first step's and their runs. A
 first-step calibration writes the file anew without them: they were calibrated at the old first-step
-thresholds, so `--later` must run again after it. Each no-effect recording comes from `verify.synth`
+thresholds, so `--later` must run again after it. `--extend` diagnoses N more recordings (`--n N`
+without an effect, `--later N` with one) from the seed after the last one used (``null_seeds``,
+``later_seeds``), and calibrates on the old runs and the new together.
+Each no-effect recording comes from `verify.synth`
 (random operating conditions, (estimate) parameters perturbed, sensor noise,
 DAQ, RK4 with 4 steps per tick unlike the diagnosis's Heun replay); every
 applicable chamber family is fitted and its held-out improvement recorded; the
@@ -23,11 +26,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 
 import numpy as np
 
 from ref.atomic import write_json
+from ref.errors import KitError
 from ref.recording import Recording
 from verify.diagnose.engine import THRESHOLD_DIR, Engine
 from verify.diagnose.nominal.chamber import Chamber
@@ -62,13 +67,14 @@ def null_statistics(n: int, duration_s: float, seed0: int = SEED0) -> list[dict]
 
 
 def later_statistics(n: int, duration_s: float, first: dict, seed0: int = LATER_SEED0) -> list[dict]:
-    """``later_row`` of n one-effect records (the families in FAMILIES order, in turn), each diagnosed with the
-    first step's thresholds ``first`` and infinite later ones: the rows where the first step named the truth."""
+    """``later_row`` of the n one-effect records from ``seed0`` (seed s plants FAMILIES[(s - LATER_SEED0) % 15],
+    so an extension keeps the turn), each diagnosed with the first step's thresholds ``first`` and infinite
+    later ones: the rows where the first step named the truth."""
     nominal = Chamber()
     families = list(FAMILIES)
     rows = []
-    for i, s in enumerate(range(seed0, seed0 + n)):
-        effect = families[i % len(families)]
+    for s in range(seed0, seed0 + n):
+        effect = families[(s - LATER_SEED0) % len(families)]
         syn = synthesize(effect, s, duration_s)
         rec = Recording(syn.recording, syn.sidecar, f"synth-{effect}-{s}")
         thr = dict(first, heldout_improvement_later=math.inf, heldout_improvement_alone_later=math.inf)
@@ -80,40 +86,74 @@ def later_statistics(n: int, duration_s: float, first: dict, seed0: int = LATER_
     return rows
 
 
-def add_later(n: int, duration_s: float) -> str:
-    """Add the later steps' thresholds (``later_statistics``) to the committed thresholds/chamber.json."""
+def _seed_text(ranges: list[list[int]]) -> str:
+    return ", ".join(f"{a}-{b}" for a, b in ranges)
+
+
+def add_later(n: int, duration_s: float, extend: bool = False) -> str:
+    """Add the later steps' thresholds (``later_statistics``) to the committed thresholds/chamber.json; with
+    ``extend``, from n more records after those of its ``later_seeds``, calibrated on its runs and theirs."""
     t0 = time.time()
     path = THRESHOLD_DIR / "chamber.json"
     data = json.loads(path.read_text())
     first = {k: float(data[k]) for k in ("heldout_improvement", "heldout_improvement_alone", "unexplained_chi2")}
-    rows = later_statistics(n, duration_s, first)
-    pair = (first["heldout_improvement"], first["heldout_improvement_alone"])
-    gated, alone = later_thresholds(rows, pair, MARGIN)
-    how = (f"{n} synthetic bench recordings of {duration_s:g} s with one effect (verify.synth seeds "
-           f"{LATER_SEED0}-{LATER_SEED0 + n - 1}, the families in turn), diagnosed with the first step's thresholds "
-           f"and none at later steps. {later_summary(rows, pair, MARGIN)}")
-    data.update(heldout_improvement_later=gated, heldout_improvement_alone_later=alone, how_later=how,
-                later_runs=rows, seconds_later=round(time.time() - t0, 1))
+    pair = [first["heldout_improvement"], first["heldout_improvement_alone"]]
+    ranges, rows, seconds, at = [], [], 0.0, []
+    if extend:
+        ranges, rows, seconds = _committed(data, path, "later_seeds", "later_runs", "seconds_later",
+                                           "later_duration_s", duration_s)
+        at = [list(x) for x in _field(data, path, "later_diagnosed_at")]
+    seed0 = ranges[-1][1] + 1 if ranges else LATER_SEED0
+    rows += later_statistics(n, duration_s, first, seed0)
+    ranges.append([seed0, seed0 + n - 1])
+    at.append(pair)
+    data.update(later_runs=rows, later_seeds=ranges, later_diagnosed_at=at, later_duration_s=duration_s,
+                seconds_later=round(seconds + time.time() - t0, 1))
+    data.update(_later_fields(data))
     write_json(path, data)
-    return how
+    return data["how_later"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=10)
-    ap.add_argument("--duration", type=float, default=30.0)
-    ap.add_argument("--later", type=int, default=0, metavar="N",
-                    help="add the later steps' thresholds from N one-effect records (the first step's are kept)")
-    args = ap.parse_args(argv)
-    if args.later:
-        print(add_later(args.later, args.duration))
-        return 0
+def _later_fields(data: dict) -> dict:
+    """The later thresholds and their text from a threshold file's later runs, floored by its first step's."""
+    rows, ranges, at = data["later_runs"], data["later_seeds"], data["later_diagnosed_at"]
+    pair = (float(data["heldout_improvement"]), float(data["heldout_improvement_alone"]))
+    gated, alone = later_thresholds(rows, pair, MARGIN)
+    total = sum(b - a + 1 for a, b in ranges)
+    when = "; ".join(f"{a}-{b} at {100 * g:.2f} % and {100 * al:.2f} %" for (a, b), (g, al) in zip(ranges, at))
+    how = (f"{total} synthetic bench recordings of {float(data['later_duration_s']):g} s with one effect "
+           f"(verify.synth seeds {_seed_text(ranges)}, the families in turn), diagnosed with the first step's "
+           f"thresholds of their day ({when}) and none at later steps. {later_summary(rows, pair, MARGIN)}")
+    return {"heldout_improvement_later": gated, "heldout_improvement_alone_later": alone, "how_later": how}
+
+
+LATER_KEYS = ("heldout_improvement_later", "heldout_improvement_alone_later", "how_later", "later_runs",
+              "later_seeds", "later_diagnosed_at", "later_duration_s", "seconds_later")
+
+
+def calibrate_first(n: int, duration_s: float, extend: bool = False) -> str:
+    """The first step's thresholds from n no-effect records (thresholds/chamber.json written anew); with
+    ``extend``, from n more after those of its ``null_seeds``, calibrated on its runs and theirs.
+
+    CHOICE (session 20): an extension keeps the later steps' runs and sets their thresholds again at the new
+    first step's floor (``_later_fields``). A later run is a record whose first step named its one effect, and
+    its second step what a false second name buys; a first-step threshold decides only whether the first
+    name was made, not what the second step sees once it was, so the runs stay samples of what the later
+    thresholds must stop. The thresholds each range was diagnosed at are stated. A calibration anew drops
+    them (``--later`` runs again)."""
     t0 = time.time()
-    rows = null_statistics(args.n, args.duration)
+    path = THRESHOLD_DIR / "chamber.json"
+    old = json.loads(path.read_text()) if extend else {}
+    ranges, rows, seconds = (_committed(old, path, "null_seeds", "null_runs", "seconds", "null_duration_s", duration_s)
+                             if extend else ([], [], 0.0))
+    seed0 = ranges[-1][1] + 1 if ranges else SEED0
+    rows += null_statistics(n, duration_s, seed0)
+    ranges.append([seed0, seed0 + n - 1])
+    total = sum(b - a + 1 for a, b in ranges)
     chi2 = np.array([r["chi2_final_profiled"] for r in rows])
     thr = gated_threshold(rows, FLOOR, MARGIN)
-    how = (f"{args.n} synthetic bench recordings of {args.duration:g} s without any effect (verify.synth seeds "
-           f"{SEED0}-{SEED0 + args.n - 1}: random set points, pump and orifice, (estimate) parameters perturbed, "
+    how = (f"{total} synthetic bench recordings of {duration_s:g} s without any effect (verify.synth seeds "
+           f"{_seed_text(ranges)}: random set points, pump and orifice, (estimate) parameters perturbed, "
            f"sensor noise and DAQ, RK4 x4 per tick); every chamber family fitted on the training beats, held-out "
            f"improvements profiled over the calibration's parameters within the training's uncertainty. "
            f"{null_summary(rows, FLOOR, MARGIN)} {alone_summary(rows, FLOOR, MARGIN)} "
@@ -123,8 +163,52 @@ def main(argv: list[str] | None = None) -> int:
     out = {"nominal": "chamber", "heldout_improvement": thr,
            "heldout_improvement_alone": alone_threshold(rows, FLOOR, MARGIN),
            "unexplained_chi2": CHI2_MARGIN * float(chi2.max()),
-           "how": how, "null_runs": rows, "seconds": round(time.time() - t0, 1)}
-    write_json(THRESHOLD_DIR / "chamber.json", out)
+           "how": how, "null_runs": rows, "null_seeds": ranges, "null_duration_s": duration_s,
+           "seconds": round(seconds + time.time() - t0, 1)}
+    if all(k in old for k in LATER_KEYS):
+        out.update({k: old[k] for k in LATER_KEYS})
+        out.update(_later_fields(out))
+    elif "later_runs" in old:
+        out["how"] += " The later steps' thresholds were dropped: their file did not say what they were run at."
+    write_json(path, out)
+    return out["how"]
+
+
+def _committed(data: dict, path, seeds_key: str, runs_key: str, seconds_key: str, duration_key: str,
+               duration_s: float) -> tuple[list[list[int]], list[dict], float]:
+    """A calibration's seed ranges, runs and seconds from its file, to extend at ``duration_s`` (a KitError where
+    it has none, or where its records are of another duration: one calibration, one record length)."""
+    if not data.get(seeds_key) or runs_key not in data:
+        raise KitError("nothing to extend (calibrate without --extend first)", file=path, field=seeds_key,
+                       value=data.get(seeds_key))
+    if float(_field(data, path, duration_key)) != float(duration_s):
+        raise KitError(f"its records are {data[duration_key]:g} s long; extend with --duration {data[duration_key]:g}",
+                       file=path, field=duration_key, value=duration_s)
+    return [list(r) for r in data[seeds_key]], list(data[runs_key]), float(data.get(seconds_key, 0.0))
+
+
+def _field(data: dict, path, key: str):
+    if key not in data:
+        raise KitError("missing: the file does not say what its runs were (calibrate without --extend)",
+                       file=path, field=key)
+    return data[key]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=10)
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--later", type=int, default=0, metavar="N",
+                    help="add the later steps' thresholds from N one-effect records (the first step's are kept)")
+    ap.add_argument("--extend", action="store_true",
+                    help="N more records after the committed ones (--n N, or --later N), calibrated on all of them")
+    args = ap.parse_args(argv)
+    try:
+        how = (add_later(args.later, args.duration, args.extend) if args.later
+               else calibrate_first(args.n, args.duration, args.extend))
+    except KitError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     print(how)
     return 0
 
