@@ -30,6 +30,12 @@ def test_the_replicate_covers_every_family_on_seeds_no_other_run_uses():
     second = {s for _, s in rep.replicate_cases(2, 5, rep.SECOND_SEED0)}
     assert len(second) == 35 and not second & (others | {s for _, s in rep.replicate_cases(2, 5)})
     assert others <= rep.seeds_in_use(rep.SECOND_SEED0) and not second & rep.seeds_in_use(rep.SECOND_SEED0)
+    # the third: apart from both, from the later-step calibration's and from the two-effect benchmark's seeds
+    from verify.benchmarks.chamber_pairs import PAIR_SEED0
+    third = {s for _, s in rep.replicate_cases(2, 5, rep.THIRD_SEED0)}
+    assert len(third) == 35 and not third & rep.seeds_in_use(rep.THIRD_SEED0)
+    assert not third & (second | set(range(PAIR_SEED0, PAIR_SEED0 + 100)))
+    assert third <= rep.seeds_in_use(rep.SECOND_SEED0) and third <= rep.seeds_in_use(rep.REPLICATE_SEED0)
 
 
 def test_an_origin_whose_seeds_another_run_uses_is_refused(tmp_path, capsys):

@@ -79,6 +79,15 @@ def test_section_scores_a_committed_replicate_beside_the_benchmark(tmp_path, mon
            "in 0/1 (95 % interval 0.00-0.79). Missed: none." in html
     assert html.count("Pooled with") == 1
     assert "Pooled with the benchmark and the other replicate: 3/4 (95 % interval 0.30-0.95) and 2/3" in html
+    # a third: the pooled figure moves to it, over all four samples
+    (tmp_path / "chamber_replicate3.json").write_text(json.dumps({"setup": "third setup", "commit": "c3",
+                                                                 "date": "d", "machine": "m"}))
+    (tmp_path / "chamber_replicate3.jsonl").write_text(json.dumps(bench_row("air_leak", 50000, "trapped_air")) + "\n")
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "Third replicate on fresh seeds" in html and "third setup" in html and "Missed: air_leak 50000 as " \
+        "trapped_air." in html
+    assert html.count("Pooled with") == 1
+    assert "Pooled with the benchmark and the other replicates: 3/5 (95 % interval 0.23-0.88) and 2/3" in html
 
 
 def test_section_pairs_the_pump_experiment_with_the_committed_rows(tmp_path, monkeypatch):

@@ -140,7 +140,9 @@ def _committed_logs() -> Callable[[str], list[dict]]:
 
 # the committed replicates on fresh seeds (verify.benchmarks.chamber_replicate), each with its heading
 REPLICATES = (("chamber_replicate", "Replicate on fresh seeds"),
-              ("chamber_replicate2", "Second replicate on fresh seeds (seeds 40000+, drawn in session 17)"))
+              ("chamber_replicate2", "Second replicate on fresh seeds (seeds 40000+, drawn in session 17)"),
+              ("chamber_replicate3", "Third replicate on fresh seeds (seeds 50000+, drawn in session 20 on the "
+                                     "thresholds of 46 no-effect records)"))
 
 
 def _replicate(logs: Callable[[str], list[dict]]) -> str:
@@ -161,7 +163,8 @@ def _replicate(logs: Callable[[str], list[dict]]) -> str:
         pooled = ""
         if n == len(shown) - 1:
             every = logs("chamber.jsonl") + [r for _h, _m, x in shown for r in x]
-            pooled = (f" Pooled with the benchmark{' and the other replicate' if len(shown) > 1 else ''}: "
+            others = {1: "", 2: " and the other replicate"}.get(len(shown), " and the other replicates")
+            pooled = (f" Pooled with the benchmark{others}: "
                       f"{_frac(every, False)} and {_frac(every, True)}.")
         out.append(f"<p><strong>{html.escape(heading)}</strong> ({html.escape(meta['setup'])}; run on commit "
                    f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}): the right family named first in "
