@@ -47,8 +47,9 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
     thr = load_threshold(Chamber())
     gated, alone = 100 * thr["heldout_improvement"], 100 * thr["heldout_improvement_alone"]
     assert thr["calibrated"] and gated > 5.0  # session 20's 46-record calibration, above the 5 % floor
-    rows = read_log(tr.COMMITTED) + read_log(REPLICATE) + read_log(REPLICATE.with_name("chamber_replicate2.jsonl"))
-    assert len(rows) == 85 + 35 + 20  # benchmark, replicate and second replicate, no-effect cases included
+    rows = read_log(tr.COMMITTED) + read_log(REPLICATE) + [
+        r for n in (2, 3) for r in read_log(REPLICATE.with_name(f"chamber_replicate{n}.jsonl"))]
+    assert len(rows) == 85 + 35 + 20 + 35  # the benchmark and the three replicates, no-effect cases included
     near = 0
     for r in rows:
         for x in r["ranking"]:
