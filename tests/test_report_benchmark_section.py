@@ -219,3 +219,25 @@ def test_section_states_the_later_steps_thresholds_and_scores_committed_pairs(tm
     assert "run on commit p1, d2" in html and "both planted families named in 0/1" in html
     assert "air_leak + trapped_air (seed 70000): air_leak + channel_skew" in html
     assert "cases with a name that was not planted 1/1" in html
+
+
+def test_section_states_how_often_the_committed_bounds_held_the_truth(tmp_path, monkeypatch):
+    """A committed chamber_limits log: its named intervals, its bounds on the missed families and its no-effect
+    two-sided bounds, each with the cases where they did not hold."""
+    rows = [bench_row("air_leak", 1), bench_row("none", 2)]
+    (tmp_path / "chamber.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (tmp_path / "chamber.json").write_text(json.dumps({"setup": "s", "commit": "c", "date": "d", "machine": "m"}))
+    named = {"kind": "named", "holds": True}
+    miss = {"kind": "bound_step1", "holds": False}
+    none = {"kind": "none", "two_sided": 3, "hold_zero": 2, "miss_zero": ["sensor_gain_offset[w_mm].gain"]}
+    lim = [dict(bench_row("air_leak", 1), statement=named, reproduced=True),
+           dict(bench_row("orifice_law", 3, "none"), statement=miss, reproduced=True),
+           dict(bench_row("none", 2), statement=none, reproduced=False)]
+    (tmp_path / "chamber_limits.jsonl").write_text("".join(json.dumps(r) + "\n" for r in lim))
+    (tmp_path / "chamber_limits.json").write_text(json.dumps({"setup": "3 cases", "commit": "l1", "date": "d3"}))
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    html = section.build(ReportContext(out_dir=tmp_path))
+    assert "run on commit l1, d3; 2/3 cases gave their committed first name again" in html
+    assert "interval held the truth in 1/1." in html
+    assert "inside the stated bound in 0/1; not: orifice_law 3." in html
+    assert "held 0 in 2/3; not: sensor_gain_offset[w_mm].gain." in html

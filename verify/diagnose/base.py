@@ -209,6 +209,7 @@ class Diagnosis:
     ranking: list[dict]
     threshold: dict
     unexplained: dict | None
+    limits: list[dict]  # verify.diagnose.limits: 95 % bounds on the families not named
     aliases: list[dict]
     steps: list[dict]
     timing_s: float
@@ -218,7 +219,8 @@ class Diagnosis:
         return _clean({
             "source": self.source, "nominal": self.nominal, "effect": self.effect, "effects": self.effects,
             "parameters": self.parameters, "located": self.located, "fit": self.fit, "ranking": self.ranking,
-            "threshold": self.threshold, "unexplained": self.unexplained, "aliases": self.aliases,
+            "threshold": self.threshold, "unexplained": self.unexplained, "limits": self.limits,
+            "aliases": self.aliases,
             "forward_search": self.steps, "timing_s": round(self.timing_s, 3),
         })
 

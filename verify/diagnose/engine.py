@@ -23,6 +23,7 @@ from scipy.optimize import least_squares
 from verify.diagnose import signals
 from verify.diagnose.base import (EFFECT_NAMES, VERDICT_NONE, VERDICT_UNEXPLAINED, Augmentation, Diagnosis,
                                   NominalModel, Param, Prepared, augmentation_classes)
+from verify.diagnose.limits import family_bounds
 from verify.diagnose.locate import NBINS, locate_channel
 
 # CHOICE: the first 60 % of the complete beats train, the rest is held out untouched.
@@ -413,6 +414,8 @@ class Engine:
         ranking: list[dict] = []
         aliases: list[dict] = []
         remaining = list(self.candidates)
+        bounds: dict[str, dict] = {}  # each hypothesis's effect bounds, from the last step that fitted it
+        dropped_keys: set[str] = set()  # the named hypotheses and those tied with them: no bound stated
         basis, basis_fit = None, None  # the last step's profile basis and the fit it was taken at
         while remaining and len(named) < MAX_FAMILIES:
             # every candidate's fit is independent of the others: fitted concurrently (the
@@ -427,6 +430,9 @@ class Engine:
                 self._side_evidence(current, cand, cmp)
             groups = self._alias_groups(current, rows)
             step_rows = [_rank_row(a, c, cmp, current, groups) for a, c, cmp in rows]
+            for a, c, _cmp in rows:
+                bounds[a.key] = family_bounds(a.key, a.name, a.channel or "", len(named) + 1, c.names, c.params,
+                                              c.theta, c.sigma, a.effect_parameters)
             if not named:
                 ranking = step_rows
             sig = [r for r in rows if r[2]["significant"]]
@@ -446,6 +452,7 @@ class Engine:
             named.append(best_a)
             current = best_fit
             drop = set(group)
+            dropped_keys.update(drop)
             # CHOICE: later steps refit only the candidates that improved the held-out error at
             # this step (one that did not help alone is not tried again on top of another), which
             # halves a two-step search over fifteen families
@@ -498,7 +505,7 @@ class Engine:
                                "heldout_beats": [int(self.beats_held[0]), int(self.beats_held[-1])],
                                "heldout_starts_s": float(self.data.t_s[self.data.beat_starts[self.beats_held[0]]])}},
             fit=fitj, ranking=ranking_full, threshold=dict(self.threshold, profiled=self.nominal.profile_heldout),
-            unexplained=unexplained,
+            unexplained=unexplained, limits=[b for k, b in bounds.items() if k not in dropped_keys],
             aliases=aliases, steps=steps, timing_s=time.perf_counter() - t0, arrays=arrays)
         return diag
 

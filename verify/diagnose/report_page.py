@@ -210,6 +210,8 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
                  for s in d["forward_search"]]
         parts.append("<h3>Forward search</h3>" + _table(srows, ["step", "added", "held-out improvement over "
                                                                                    "the previous model"]))
+    if d.get("limits"):
+        parts.append(_limits_table(d["limits"], len(d["forward_search"])))
     prow = [[k, v["value"], v["sigma"], v["unit"], v["description"] + (" (at a bound)" if v["at_bound"] else "")]
             for k, v in d["parameters"]["final"].items()]
     parts.append("<h3>Fitted parameters of the final model (1-sigma from the Jacobian, inflated by the "
@@ -217,6 +219,28 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
     for e in (e for e in d["effects"] if e in descriptions):
         parts.append(f"<p><b>{html.escape(e)}</b>: {html.escape(descriptions.get(e, ''))}</p>")
     return "\n".join(parts)
+
+
+def _limits_table(limits: list[dict], n_steps: int) -> str:
+    """The 95 % bounds on the families not named (verify.diagnose.limits), one row per effect parameter."""
+    rows = []
+    for b in limits:
+        for name, v in b["parameters"].items():
+            if v["upper_95"] is None:
+                bound = "- (no uncertainty: singular fit)"
+            elif v["one_sided"]:
+                bound = f"below {_fmt(v['upper_95'])}"
+            else:
+                bound = f"{_fmt(v['lower_95'])} to {_fmt(v['upper_95'])}"
+            rows.append([b["family"], b["variant"], name, f"{_fmt(v['value'])} +- {_fmt(v['sigma'], 2)}", bound,
+                         v["unit"], b["step"]])
+    last = f" (from step {n_steps}, on top of the named families, where that step fitted them)" if n_steps > 1 else ""
+    return ("<h3>What the recording leaves room for: 95 % bounds on the families not named</h3>"
+            f"<p>Each family's own fit{last}: a parameter whose physics fixes its sign gets a one-sided upper limit, "
+            "any other a two-sided interval. The uncertainty is statistical (the Jacobian's, inflated by the "
+            "residual's correlation time); a bias of the nominal is not in it. docs/diagnosis.md gives how often "
+            "these bounds held the truth on the synthetic benchmark.</p>"
+            + _table(rows, ["family", "channel", "parameter", "fitted +- sigma", "95 % bound", "unit", "step"]))
 
 
 def page(diag: Diagnosis) -> str:

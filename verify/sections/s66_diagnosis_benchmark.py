@@ -123,7 +123,8 @@ def build(ctx) -> str:
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
     return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(logs)
-            + _later_steps(logs) + _history(logs) + _pump_experiment(logs) + _beat_floor_experiment(logs) + fig)
+            + _later_steps(logs) + _limits(logs) + _history(logs) + _pump_experiment(logs)
+            + _beat_floor_experiment(logs) + fig)
 
 
 def _committed_logs() -> Callable[[str], list[dict]]:
@@ -218,6 +219,32 @@ def _later_steps(logs: Callable[[str], list[dict]]) -> str:
                    f"effects {fr('chamber_pairs_param_within_20pct')} with the parameter within 20 %. "
                    f"Planted -&gt; named: {html.escape(cases)}. {html.escape(meta.get('note', ''))}</p>")
     return "".join(out)
+
+
+def _limits(logs: Callable[[str], list[dict]]) -> str:
+    """How often the diagnosis's 95 % intervals and bounds held the truth (``verify.benchmarks.chamber_limits``),
+    where committed."""
+    from verify.benchmarks.chamber_limits import score
+
+    rows, meta_path = logs("chamber_limits.jsonl"), RESULTS / "chamber_limits.json"
+    if not rows or not meta_path.exists():
+        return ""
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    s = score(rows)
+
+    def held(k: str) -> str:
+        f = s[k]
+        failed = f"; not: {', '.join(f['failed'])}" if f["failed"] else ""
+        return f"{f['held']}/{f['of']}{failed}"
+
+    return (f"<p><strong>The 95 % bounds against the truth</strong> ({html.escape(meta['setup'])}; run on commit "
+            f"{html.escape(meta['commit'])}, {html.escape(meta['date'])}; {s['reproduced']}/{s['cases']} cases gave "
+            "their committed first name again). A diagnosis states a 95 % interval for the parameter it names and a "
+            "95 % bound for every family it does not (<code>limits</code> in <code>diagnosis.json</code>). The "
+            f"named parameter's interval held the truth in {html.escape(held('named_interval'))}. A planted family "
+            f"that was not named had its truth inside the stated bound in {html.escape(held('bound_not_named'))}. "
+            "On the records without an effect, the two-sided bounds held 0 in "
+            f"{html.escape(held('none_two_sided_hold_zero'))}. {html.escape(meta.get('note', ''))}</p>")
 
 
 def _frac(rs: list[dict], none: bool) -> str:
