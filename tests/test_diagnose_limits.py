@@ -106,7 +106,8 @@ def _diag(named: list[str], final: dict, limits: list[dict]) -> SimpleNamespace:
 
 
 def _bound_row(key: str, name: str, value: float, sigma: float, p: Param, step: int = 1) -> dict:
-    return {"key": key, "step": step, "parameters": {name: bound_95(value, sigma, p)}}
+    return {"key": key, "family": key.split("[")[0], "variant": "", "step": step,
+            "parameters": {name: bound_95(value, sigma, p)}}
 
 
 def test_the_limits_benchmark_judges_a_named_interval_a_bound_a_tie_and_a_no_effect_record(monkeypatch):
@@ -150,3 +151,14 @@ def test_the_limits_benchmark_names_a_bad_log_line_and_exits_2(tmp_path, capsys)
     assert chamber_limits.main([str(bad), "--score"]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "2" in err
+
+
+def test_the_page_states_each_bound_as_a_limit_or_an_interval_and_warns_where_structure_is_unexplained():
+    from verify.diagnose.report_page import _limits_table
+
+    limits = [_bound_row("orifice_law", "R_lin", 1e6, 1e6, POSITIVE, step=2), _bound_row("g[w]", "gain", 0.0, 0.01,
+                                                                                        SIGNED)]
+    html = _limits_table(limits, 2, unexplained=False)
+    assert "below 2.645e+06" in html and "-0.0196 to 0.0196" in html
+    assert "from step 2, on top of the named families" in html and "may be too narrow" not in html
+    assert "may be too narrow" in _limits_table(limits, 1, unexplained=True)

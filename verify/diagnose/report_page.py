@@ -211,7 +211,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
         parts.append("<h3>Forward search</h3>" + _table(srows, ["step", "added", "held-out improvement over "
                                                                                    "the previous model"]))
     if d.get("limits"):
-        parts.append(_limits_table(d["limits"], len(d["forward_search"])))
+        parts.append(_limits_table(d["limits"], len(d["forward_search"]), bool(d["unexplained"])))
     prow = [[k, v["value"], v["sigma"], v["unit"], v["description"] + (" (at a bound)" if v["at_bound"] else "")]
             for k, v in d["parameters"]["final"].items()]
     parts.append("<h3>Fitted parameters of the final model (1-sigma from the Jacobian, inflated by the "
@@ -221,7 +221,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
     return "\n".join(parts)
 
 
-def _limits_table(limits: list[dict], n_steps: int) -> str:
+def _limits_table(limits: list[dict], n_steps: int, unexplained: bool) -> str:
     """The 95 % bounds on the families not named (verify.diagnose.limits), one row per effect parameter."""
     rows = []
     for b in limits:
@@ -239,7 +239,9 @@ def _limits_table(limits: list[dict], n_steps: int) -> str:
             f"<p>Each family's own fit{last}: a parameter whose physics fixes its sign gets a one-sided upper limit, "
             "any other a two-sided interval. The uncertainty is statistical (the Jacobian's, inflated by the "
             "residual's correlation time); a bias of the nominal is not in it. docs/diagnosis.md gives how often "
-            "these bounds held the truth on the synthetic benchmark.</p>"
+            "these bounds held the truth on the synthetic benchmark."
+            + (" This recording has structure no family explains, so the nominal is biased here and the bounds "
+               "may be too narrow." if unexplained else "") + "</p>"
             + _table(rows, ["family", "channel", "parameter", "fitted +- sigma", "95 % bound", "unit", "step"]))
 
 
