@@ -27,18 +27,6 @@ SAMPLES = {name: ROOT / "data" / "benchmarks" / f"{name}.jsonl"
            for name in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3")}
 
 
-def planted_key(truth: dict) -> tuple[str, str, float]:
-    """The hypothesis key, effect parameter and true value of a one-effect truth (as the benchmark scores them)."""
-    eff, par = truth["effect"], truth["parameters"]
-    if eff == "sensor_gain_offset":
-        return f"{eff}[{par['channel']}]", "gain", float(par["gain"])
-    if "channel" in par:
-        name, value = next((k, v) for k, v in par.items() if k != "channel")
-        return f"{eff}[{par['channel']}]", name, float(value)
-    name, value = next(iter(par.items()))
-    return eff, name, float(value)
-
-
 def _param(nominal, data, key: str, name: str):
     from verify.diagnose.base import augmentation_classes
 
@@ -51,6 +39,7 @@ def _param(nominal, data, key: str, name: str):
 
 def statement(diag, truth: dict, nominal, data) -> dict:
     """What one diagnosis states about its planted effect, and whether that holds the truth."""
+    from verify.benchmarks.diagnose_chamber import planted_hypothesis
     from verify.diagnose.limits import bound_95, holds
 
     if truth["effect"] == "none":
@@ -58,7 +47,8 @@ def statement(diag, truth: dict, nominal, data) -> dict:
         return {"kind": "none", "two_sided": len(two),
                 "hold_zero": sum(bool(holds(v, 0.0)) for _k, _n, v in two),
                 "miss_zero": [f"{k}.{n}" for k, n, v in two if holds(v, 0.0) is False]}
-    key, name, true = planted_key(truth)
+    key, name, true = planted_hypothesis(truth)
+    true = float(true)
     named = diag.parameters["named_keys"]
     if named and named[0] == key:
         fit = diag.parameters["final"][f"{key}.{name}"]

@@ -54,17 +54,21 @@ def time_60s(quick: bool) -> dict:
     return {"diagnose_60s_s": round(wall, 2), "diagnose_60s_cpu_s": round(cpu, 2)}
 
 
-def _param_ok(diag, truth: dict) -> bool | None:
+def planted_hypothesis(truth: dict) -> tuple[str, str, float]:
+    """The hypothesis key, effect parameter and true value a one-effect truth is scored on."""
     key = truth["effect"]
     par = truth["parameters"]
     if key == "sensor_gain_offset":
-        key = f"sensor_gain_offset[{par['channel']}]"
-        name, true = "gain", par["gain"]
-    elif "channel" in par:  # sensor_lag, channel_skew: one hypothesis per channel, the first other parameter
-        key = f"{key}[{par['channel']}]"
+        return f"sensor_gain_offset[{par['channel']}]", "gain", par["gain"]
+    if "channel" in par:  # sensor_lag, channel_skew: one hypothesis per channel, the first other parameter
         name, true = next((k, v) for k, v in par.items() if k != "channel")
-    else:
-        name, true = next(iter(par.items()))
+        return f"{key}[{par['channel']}]", name, true
+    name, true = next(iter(par.items()))
+    return key, name, true
+
+
+def _param_ok(diag, truth: dict) -> bool | None:
+    key, name, true = planted_hypothesis(truth)
     fitted = diag.parameters["final"].get(f"{key}.{name}")
     if fitted is None or fitted["value"] is None:
         return None
