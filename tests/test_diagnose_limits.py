@@ -162,3 +162,20 @@ def test_the_page_states_each_bound_as_a_limit_or_an_interval_and_warns_where_st
     assert "below 2.645e+06" in html and "-0.0196 to 0.0196" in html
     assert "from step 2, on top of the named families" in html and "may be too narrow" not in html
     assert "may be too narrow" in _limits_table(limits, 1, unexplained=True)
+
+
+def test_the_committed_bounds_log_agrees_with_its_numbers_its_meta_and_the_committed_first_names():
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    rows = read_log(chamber_limits.SAMPLES["chamber"].parent / "chamber_limits.jsonl")
+    meta = json.loads((chamber_limits.SAMPLES["chamber"].parent / "chamber_limits.json").read_text())
+    assert chamber_limits.score(rows) == meta["score"]
+    logged = {(r["effect"], r["seed"]): r["named"] for p in chamber_limits.SAMPLES.values() for r in read_log(p)}
+    for r in rows:
+        assert logged[(r["effect"], r["seed"])] == r["named_logged"] == r["named"], r["seed"]
+        s = r["statement"]
+        if s["kind"] == "named" or s["kind"].startswith("bound_"):
+            assert s["holds"] == (s["lower_95"] <= s["true"] <= s["upper_95"]), r["seed"]
+            z = Z_TWO_SIDED_95 if not s["one_sided"] else Z_ONE_SIDED_95
+            if s["kind"] == "named":  # a two-sided interval, unclipped at these sizes
+                assert s["upper_95"] == pytest.approx(s["value"] + z * s["sigma"], rel=1e-9), r["seed"]
