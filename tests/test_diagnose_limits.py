@@ -120,6 +120,9 @@ def test_the_limits_benchmark_judges_a_named_interval_a_bound_a_tie_and_a_no_eff
     missed = chamber_limits.statement(_diag([], {}, [_bound_row("orifice_law", "R_lin_Pa_s_per_m3", 1e6, 1e6,
                                                                 POSITIVE, step=1)]), truth, None, None)
     assert missed["kind"] == "bound_step1" and missed["holds"] is True
+    later = chamber_limits.statement(_diag(["series_resistance", "orifice_law"], {"orifice_law.R_lin_Pa_s_per_m3": {
+        "value": 2.1e6, "sigma": 0.2e6}}, []), truth, None, None)
+    assert later["kind"] == "named_later" and later["holds"] is True
     tied = chamber_limits.statement(_diag(["series_resistance"], {}, []), truth, None, None)
     assert tied["kind"] == "tied_with_named" and tied["holds"] is None
     none = chamber_limits.statement(_diag([], {}, [_bound_row("a", "gain", 0.05, 0.01, SIGNED),
@@ -130,10 +133,11 @@ def test_the_limits_benchmark_judges_a_named_interval_a_bound_a_tie_and_a_no_eff
     rows = [dict(effect="orifice_law", seed=1, reproduced=True, statement=named),
             dict(effect="orifice_law", seed=2, reproduced=False, statement=missed),
             dict(effect="orifice_law", seed=3, reproduced=True, statement=tied),
+            dict(effect="orifice_law", seed=5, reproduced=True, statement=later),
             dict(effect="none", seed=4, reproduced=True, statement=none)]
     s = chamber_limits.score(rows)
-    assert s["reproduced"] == 3
-    assert s["named_interval"] == {"held": 0, "of": 1, "failed": ["orifice_law 1"]}
+    assert s["reproduced"] == 4
+    assert s["named_interval"] == {"held": 1, "of": 2, "failed": ["orifice_law 1"]}
     assert s["bound_not_named"] == {"held": 1, "of": 1, "failed": []}
     assert s["no_bound"] == ["orifice_law 3 (tied_with_named)"]
     assert s["none_two_sided_hold_zero"] == {"held": 1, "of": 2, "failed": ["a.gain"]}
@@ -174,8 +178,8 @@ def test_the_committed_bounds_log_agrees_with_its_numbers_its_meta_and_the_commi
     for r in rows:
         assert logged[(r["effect"], r["seed"])] == r["named_logged"] == r["named"], r["seed"]
         s = r["statement"]
-        if s["kind"] == "named" or s["kind"].startswith("bound_"):
+        if s["kind"].startswith(("named", "bound_")):
             assert s["holds"] == (s["lower_95"] <= s["true"] <= s["upper_95"]), r["seed"]
             z = Z_TWO_SIDED_95 if not s["one_sided"] else Z_ONE_SIDED_95
-            if s["kind"] == "named":  # a two-sided interval, unclipped at these sizes
+            if s["kind"].startswith("named"):  # a two-sided interval, unclipped at these sizes
                 assert s["upper_95"] == pytest.approx(s["value"] + z * s["sigma"], rel=1e-9), r["seed"]

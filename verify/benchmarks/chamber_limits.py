@@ -6,7 +6,7 @@ are honest only if they hold the truth about 95 % of the time. The committed cas
 so each case is synthesised again (checked to be the committed recording), diagnosed on the engine as it is, and
 its planted family's statement is held against the truth:
 
-- named first and right: the named parameter's two-sided interval (value +- 1.96 sigma);
+- named (first and right, or at a later step): the named parameter's two-sided interval (value +- 1.96 sigma);
 - planted but not named (answered ``none`` or another family): the bound on the planted family's own hypothesis,
   from the last forward-search step that fitted it (``limits``); none when it was dropped as tied with a named one;
 - no effect planted: every two-sided bound should hold 0 (a one-sided one always does).
@@ -50,10 +50,10 @@ def statement(diag, truth: dict, nominal, data) -> dict:
     key, name, true = planted_hypothesis(truth)
     true = float(true)
     named = diag.parameters["named_keys"]
-    if named and named[0] == key:
+    if key in named:  # its interval from the final model, whatever step named it
         fit = diag.parameters["final"][f"{key}.{name}"]
         b = bound_95(fit["value"], fit["sigma"], _param(nominal, data, key, name), two_sided=True)
-        kind = "named"
+        kind = "named" if named[0] == key else "named_later"
     else:
         row = next((r for r in diag.limits if r["key"] == key), None)
         if row is None or name not in row["parameters"]:
@@ -91,7 +91,7 @@ def score(rows: list[dict]) -> dict:
     """How often the statements held: per kind, with the cases where they did not."""
     out: dict = {"cases": len(rows), "reproduced": sum(r["reproduced"] for r in rows)}
     eff = [r for r in rows if r["statement"]["kind"] != "none"]
-    for label, pick in (("named_interval", lambda s: s["kind"] == "named"),
+    for label, pick in (("named_interval", lambda s: s["kind"].startswith("named")),
                         ("bound_not_named", lambda s: s["kind"].startswith("bound_"))):
         sel = [r for r in eff if pick(r["statement"]) and r["statement"]["holds"] is not None]
         out[label] = {"held": sum(r["statement"]["holds"] for r in sel), "of": len(sel),
