@@ -681,3 +681,26 @@ def test_the_forward_search_judges_each_later_step_on_the_later_thresholds():
     assert any(sig) and sig != [judged(r, 0.05, np.inf) for r in rows]  # the two are told apart here
     assert all(r["significant"] == passes_raw_test(r["heldout_improvement_raw_pct"], r["heldout_improvement_raw_se_pct"])
                for r in rows if "side_evidence" not in r)
+
+
+def test_the_committed_no_effect_rankings_give_back_every_chamber_null_run_of_the_threshold_file():
+    """data/benchmarks/chamber_null_rankings.jsonl: the threshold's no-effect records diagnosed again with their
+    whole first-step rankings logged (session 21). Each gives back its run's statistics in thresholds/chamber.json,
+    so the committed thresholds are what the engine computes now, and a new naming test can be calibrated on
+    these rankings without diagnosing the records again."""
+    import json
+
+    from verify.benchmarks.diagnose_chamber import read_log
+    from verify.diagnose.engine import THRESHOLD_DIR
+    from verify.diagnose.null_runs import best_of
+
+    runs = {r["seed"]: r for r in json.loads((THRESHOLD_DIR / "chamber.json").read_text())["null_runs"]}
+    rows = read_log(ROOT / "data" / "benchmarks" / "chamber_null_rankings.jsonl")
+    assert sorted(r["seed"] for r in rows) == sorted(runs)
+    for r in rows:
+        assert r["effect"] == "none" and r["duration_s"] == 60.0
+        got, want = best_of(r["ranking"]), runs[r["seed"]]
+        for k in ("best_family", "best_gated_family", "best_alone_family"):
+            assert got[k] == want[k], (r["seed"], k)
+        for k in ("best_improvement", "best_gated_improvement", "best_alone_improvement"):  # logged to 4 figures
+            assert got[k] == pytest.approx(want[k], rel=1e-3, abs=1e-6), (r["seed"], k)

@@ -40,7 +40,7 @@ def null_row(seed: int, d: Diagnosis, n_candidates: int) -> dict:
     """One no-effect record's first-step statistics, from an engine run with infinite thresholds:
     the best family by held-out improvement, the best of those that pass the other tests, and the best of
     those the held-out-alone test's raw test lets through (fractions)."""
-    return {"seed": seed, **_best_of(d.ranking[:n_candidates])}
+    return {"seed": seed, **best_of(d.ranking[:n_candidates])}
 
 
 def later_row(seed: int, effect: str, d: Diagnosis) -> dict | None:
@@ -52,10 +52,12 @@ def later_row(seed: int, effect: str, d: Diagnosis) -> dict | None:
     if (len(steps) < 2 or steps[0]["added"] is None or steps[0]["added"].split("[")[0] != effect
             or not steps[1]["ranking"]):
         return None
-    return {"seed": seed, "effect": effect, "first": steps[0]["added"], **_best_of(steps[1]["ranking"])}
+    return {"seed": seed, "effect": effect, "first": steps[0]["added"], **best_of(steps[1]["ranking"])}
 
 
-def _best_of(ranked: Sequence[dict]) -> dict:
+def best_of(ranked: Sequence[dict]) -> dict:
+    """A ranking's best family by held-out improvement, and the best of those that pass the other naming tests
+    (gated) and the raw test (alone): the statistics a threshold is calibrated on (fractions)."""
     best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
     out = {"best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100}
     for tag, test in (("gated", would_pass_other_tests), ("alone", would_pass_alone)):
