@@ -39,7 +39,7 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
     """Each logged candidate's ``significant`` is the naming tests (``engine.passes_naming_tests``) at the
     first step's thresholds of thresholds/chamber.json: a recalibration that moves them leaves no committed row
     holding a decision the engine no longer makes (session 20 re-ran the seven that did)."""
-    from verify.benchmarks.chamber_replicate import COMMITTED as REPLICATE
+    from verify.benchmarks.chamber_replicate import SAMPLE_LOGS
     from verify.benchmarks.diagnose_chamber import read_log
     from verify.diagnose.engine import load_threshold, passes_naming_tests
     from verify.diagnose.nominal.chamber import Chamber
@@ -47,8 +47,8 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
     thr = load_threshold(Chamber())
     gated, alone = 100 * thr["heldout_improvement"], 100 * thr["heldout_improvement_alone"]
     assert thr["calibrated"] and gated > 5.0  # session 20's 46-record calibration, above the 5 % floor
-    rows = read_log(tr.COMMITTED) + read_log(REPLICATE) + [
-        r for n in (2, 3) for r in read_log(REPLICATE.with_name(f"chamber_replicate{n}.jsonl"))]
+    assert SAMPLE_LOGS["chamber"] == tr.COMMITTED
+    rows = [r for p in SAMPLE_LOGS.values() for r in read_log(p)]
     assert len(rows) == 85 + 35 + 20 + 35  # the benchmark and the three replicates, no-effect cases included
     near = 0
     for r in rows:

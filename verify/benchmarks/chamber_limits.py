@@ -21,10 +21,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from verify.benchmarks.chamber_synth_experiment import ROOT, map_committed, same_recording
-
-SAMPLES = {name: ROOT / "data" / "benchmarks" / f"{name}.jsonl"
-           for name in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3")}
+from verify.benchmarks.chamber_replicate import SAMPLE_LOGS as SAMPLES
+from verify.benchmarks.chamber_synth_experiment import map_committed, same_recording
 
 
 def _param(nominal, data, key: str, name: str):

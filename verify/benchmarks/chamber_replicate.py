@@ -34,6 +34,9 @@ SECOND_SEED0 = 40000
 # a third, drawn after the thresholds were calibrated on 46 no-effect records (session 20): the first sample
 # run whole on the engine and thresholds it is scored with
 THIRD_SEED0 = 50000
+# every committed one-effect sample, by its log's stem: the benchmark and the replicates in the order they were drawn
+SAMPLE_LOGS = {stem: ROOT / "data" / "benchmarks" / f"{stem}.jsonl"
+               for stem in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3")}
 
 
 def replicate_cases(per_family: int = 1, n_none: int = 5, seed0: int = REPLICATE_SEED0) -> list[tuple[str, int]]:
