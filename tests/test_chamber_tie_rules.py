@@ -38,7 +38,8 @@ def test_the_engine_rule_gives_back_every_committed_first_name():
 def test_every_committed_first_step_ranking_is_judged_on_the_committed_thresholds():
     """Each logged candidate's ``significant`` is the naming tests (``engine.passes_naming_tests``) at the
     first step's thresholds of thresholds/chamber.json: a recalibration that moves them leaves no committed row
-    holding a decision the engine no longer makes (session 20 re-ran the seven that did)."""
+    holding a decision the engine no longer makes (session 20 re-ran the seven that did, session 22 the four the
+    raw-evidence route changed)."""
     from verify.benchmarks.chamber_replicate import SAMPLE_LOGS
     from verify.benchmarks.diagnose_chamber import read_log
     from verify.diagnose.engine import load_threshold, passes_naming_tests
@@ -46,19 +47,22 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
 
     thr = load_threshold(Chamber())
     gated, alone = 100 * thr["heldout_improvement"], 100 * thr["heldout_improvement_alone"]
+    raw = 100 * thr["raw_evidence_lower_bound"]  # a first-step test (session 22)
     assert thr["calibrated"] and gated > 5.0  # session 20's 46-record calibration, above the 5 % floor
     assert SAMPLE_LOGS["chamber"] == tr.COMMITTED
     rows = [r for p in SAMPLE_LOGS.values() for r in read_log(p)]
     assert len(rows) == 85 + 35 + 20 + 35  # the benchmark and the three replicates, no-effect cases included
-    near = 0
+    near = raw_named = 0
     for r in rows:
         for x in r["ranking"]:
             ok = passes_naming_tests(x["heldout_improvement_pct"], x["heldout_improvement_raw_pct"], x["delta_bic"],
                                      gated, (x.get("side_evidence") or {}).get("verdict"),
-                                     x.get("heldout_improvement_raw_se_pct", 0.0), alone)
+                                     x.get("heldout_improvement_raw_se_pct", 0.0), alone, raw)
             assert ok == x["significant"], (r["effect"], r["seed"], x["key"])
+            raw_named += bool(x.get("named_on_raw_evidence"))
             near += 5.0 < x["heldout_improvement_pct"] <= gated and x["delta_bic"] < 0
     assert near >= 5  # rows the threshold's move decides are among them, so the check can tell the two apart
+    assert raw_named >= 3  # and rows only the raw evidence lets through (802, 41200, 51200, 51301 re-run for it)
 
 
 def test_pick_among_tied_engine_rule_bic_decisive_then_effects_order_lowest_bic_and_support():

@@ -335,7 +335,8 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
     import json
 
     from verify.diagnose.null_runs import would_pass_other_tests
-    from verify.diagnose.engine import THRESHOLD_DIR, passes_naming_tests
+    from verify.diagnose.engine import (BIC_DECISIVE, RAW_EVIDENCE_Z, THRESHOLD_DIR, naming_route,
+                                        passes_naming_tests, passes_raw_evidence)
 
     ok = dict(improvement=0.2, improvement_raw=0.01, delta_bic=-5.0, threshold=0.05)
     assert passes_naming_tests(**ok)
@@ -355,9 +356,24 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
     assert not passes_naming_tests(**dict(unsupported, improvement_raw=-0.02), verdict="supported",
                                    threshold_alone=0.15)  # support does not waive the raw test there
     assert not passes_naming_tests(**unsupported, verdict="contradicted", threshold_alone=0.15)
+    # the raw evidence: below both thresholds, a raw lower bound above its own and a decisive BIC name it
+    strong = dict(improvement=0.03, improvement_raw=0.50, delta_bic=-BIC_DECISIVE, threshold=0.05, raw_se=0.10)
+    low = 0.50 - RAW_EVIDENCE_Z * 0.10  # 0.304
+    assert not passes_naming_tests(**strong) and not passes_naming_tests(**strong, threshold_alone=0.04)
+    assert passes_naming_tests(**strong, threshold_raw_evidence=low - 0.01)
+    assert naming_route(**strong, threshold_raw_evidence=low - 0.01) == "raw_evidence"
+    assert not passes_naming_tests(**strong, threshold_raw_evidence=low + 0.01)
+    for field, bad in (("improvement", 0.0), ("delta_bic", -BIC_DECISIVE + 0.1)):
+        assert not passes_naming_tests(**dict(strong, **{field: bad}), threshold_raw_evidence=0.05), field
+    assert not passes_naming_tests(**strong, verdict="contradicted", threshold_raw_evidence=0.05)
+    assert passes_raw_evidence(0.03, 0.5, -20.0, 0.49) and not passes_raw_evidence(0.03, 0.5, -20.0, 0.5)  # se 0
+    # a candidate the gated test names is marked gated whatever the other two say
+    assert naming_route(**ok, threshold_alone=0.1, threshold_raw_evidence=-1.0) == "gated"
+    assert naming_route(**unsupported, threshold_alone=0.15, threshold_raw_evidence=-1.0) == "alone"
 
     thr = json.loads((THRESHOLD_DIR / "chamber.json").read_text())
     thr_pct, alone_pct = 100.0 * thr["heldout_improvement"], 100.0 * thr["heldout_improvement_alone"]
+    raw_pct = 100.0 * thr["raw_evidence_lower_bound"]
     rows = [r for line in (ROOT / "data" / "benchmarks" / "chamber.jsonl").read_text().splitlines()
             for r in json.loads(line)["ranking"]]
     assert len(rows) > 1000 and 0 < sum(r["significant"] for r in rows) < len(rows)
@@ -365,9 +381,10 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
         verdict = (r.get("side_evidence") or {}).get("verdict")
         args = (r["heldout_improvement_pct"], r["heldout_improvement_raw_pct"], r["delta_bic"])
         se = r.get("heldout_improvement_raw_se_pct", 0.0)
-        assert passes_naming_tests(*args, thr_pct, verdict, se, alone_pct) is r["significant"], r["key"]
-        assert r.get("named_on_heldout_alone", False) is (
-            r["significant"] and not passes_naming_tests(*args, thr_pct, verdict, se)), r["key"]
+        route = naming_route(*args, thr_pct, verdict, se, alone_pct, raw_pct)  # all first-step rows
+        assert (route is not None) is r["significant"], r["key"]
+        assert r.get("named_on_heldout_alone", False) is (route == "alone"), r["key"]
+        assert r.get("named_on_raw_evidence", False) is (route == "raw_evidence"), r["key"]
         assert would_pass_other_tests(r) is passes_naming_tests(*args, -np.inf, verdict, se)
 
 
@@ -428,6 +445,32 @@ def test_a_family_the_bic_does_not_support_is_named_on_a_large_enough_held_out_i
     assert d.effect == "series_resistance" and row["delta_bic"] < 0 and "named_on_heldout_alone" not in row
 
 
+def test_a_family_below_both_thresholds_is_named_on_decisive_raw_evidence_at_the_first_step_only():
+    """Engine wiring of passes_raw_evidence: with the gated and held-out-alone tests shut, a planted series
+    resistance is named only through the raw-evidence threshold, marked so in its row and on the page; with that
+    threshold above the raw improvement's lower bound, or absent, the answer is none; a later step never has it."""
+    from verify.diagnose.engine import RAW_EVIDENCE_Z
+    from verify.diagnose.report_page import fragment
+
+    data = NOM.prepare(make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)[0])
+    fams = [SeriesResistance]
+    shut = {"heldout_improvement": np.inf, "heldout_improvement_alone": np.inf, "unexplained_chi2": np.inf}
+    d = Engine(NOM, data, families=fams, threshold=dict(shut, raw_evidence_lower_bound=0.05)).run()
+    row = next(r for r in d.ranking if r.get("key") == "series_resistance")
+    assert d.effect == "series_resistance" and row["named_on_raw_evidence"] and "named_on_heldout_alone" not in row
+    low_pct = row["heldout_improvement_raw_pct"] - RAW_EVIDENCE_Z * row["heldout_improvement_raw_se_pct"]
+    assert low_pct > 5.0 and row["delta_bic"] <= -10.0
+    page = fragment(d, "")
+    assert "named on the raw evidence" in page and "95 % lower bound is above 5.0 %" in page
+    for raw in (low_pct / 100 + 0.01, None):
+        thr = dict(shut) if raw is None else dict(shut, raw_evidence_lower_bound=raw)
+        d = Engine(NOM, data, families=fams, threshold=thr).run()
+        assert d.effect == "none" and not any(r.get("named_on_raw_evidence") for r in d.ranking), raw
+        assert "named on the raw evidence" not in fragment(d, "")
+    eng = Engine(NOM, data, families=fams, threshold=dict(shut, raw_evidence_lower_bound=0.05))
+    assert eng.raw_evidence_at(1) == 0.05 and eng.raw_evidence_at(2) == eng.raw_evidence_at(3) == np.inf
+
+
 def _null_ranking_row(key, imp_pct, raw_pct, d_bic, se_pct=0.5, verdict=None):
     row = {"key": key, "heldout_improvement_pct": imp_pct, "heldout_improvement_raw_pct": raw_pct,
            "heldout_improvement_raw_se_pct": se_pct, "delta_bic": d_bic}
@@ -441,7 +484,7 @@ def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_thr
     the threshold is the margin over the second, floored; a contradicted candidate never counts."""
     from types import SimpleNamespace
 
-    from verify.diagnose.null_runs import alone_threshold, gated_threshold, null_row
+    from verify.diagnose.null_runs import alone_threshold, gated_threshold, null_row, raw_evidence_threshold
 
     ranking = [_null_ranking_row("a", 30.0, 1.0, +4.0),            # a big improvement the BIC stops
                _null_ranking_row("b", 8.0, -3.0, -6.0, se_pct=0.5),  # raw worse by 6 standard errors
@@ -450,7 +493,8 @@ def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_thr
                _null_ranking_row("e", 99.0, 5.0, -50.0)]            # a later step's row: not a candidate
     row = null_row(7, SimpleNamespace(ranking=ranking), 4)
     assert row == {"seed": 7, "best_family": "a", "best_improvement": 0.30, "best_gated_family": "c",
-                   "best_gated_improvement": 0.06, "best_alone_family": "a", "best_alone_improvement": 0.30}
+                   "best_gated_improvement": 0.06, "best_alone_family": "a", "best_alone_improvement": 0.30,
+                   "best_raw_evidence_family": None, "best_raw_evidence_lower_bound": None}  # no BIC of -10
     none_pass = null_row(8, SimpleNamespace(ranking=ranking[:2]), 2)
     assert none_pass["best_gated_family"] is None and none_pass["best_gated_improvement"] == 0.0
     assert gated_threshold([row, none_pass], floor=0.02, margin=1.5) == pytest.approx(0.09)
@@ -460,6 +504,19 @@ def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_thr
     assert no_bic["best_alone_family"] is None and no_bic["best_alone_improvement"] == 0.0
     assert alone_threshold([row, none_pass], floor=0.02, margin=1.5) == pytest.approx(0.45)
     assert alone_threshold([no_bic], floor=0.02, margin=1.5) == 0.02
+    # the raw evidence: the largest raw lower bound of a candidate with a decisive BIC and a positive improvement
+    raw = null_row(10, SimpleNamespace(ranking=[_null_ranking_row("f", 2.0, 12.0, -30.0, se_pct=1.0),
+                                                _null_ranking_row("g", 1.0, 20.0, -12.0, se_pct=2.0),
+                                                _null_ranking_row("h", -1.0, 40.0, -90.0),  # improvement <= 0
+                                                _null_ranking_row("i", 3.0, 50.0, -9.0),  # BIC not decisive
+                                                _null_ranking_row("j", 5.0, 60.0, -40.0, verdict="contradicted")]),
+                   5)
+    assert raw["best_raw_evidence_family"] == "g"
+    assert raw["best_raw_evidence_lower_bound"] == pytest.approx((20.0 - 1.96 * 2.0) / 100)
+    assert raw_evidence_threshold([raw, row], floor=0.05, margin=1.5) == pytest.approx(1.5 * 0.1608)
+    assert raw_evidence_threshold([row], floor=0.05, margin=1.5) == 0.05
+    with pytest.raises(ValueError, match="first seed 3"):
+        raw_evidence_threshold([{"seed": 3}], floor=0.05, margin=1.5)
 
 
 def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_null_runs():
@@ -469,7 +526,7 @@ def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_nul
 
     from verify.diagnose import calibrate, calibrate_chamber
     from verify.diagnose.engine import THRESHOLD_DIR, load_threshold
-    from verify.diagnose.null_runs import alone_threshold, gated_threshold, later_thresholds
+    from verify.diagnose.null_runs import alone_threshold, gated_threshold, later_thresholds, raw_evidence_threshold
 
     for name, mod in (("windkessel2.json", calibrate), ("chamber.json", calibrate_chamber)):
         j = json.loads((THRESHOLD_DIR / name).read_text())
@@ -486,6 +543,12 @@ def test_each_committed_threshold_is_its_calibration_rule_applied_to_its_own_nul
         in j["how"]
     assert "heldout_improvement_alone" not in json.loads((THRESHOLD_DIR / "windkessel2.json").read_text())
     assert not np.isfinite(load_threshold(NOM).get("heldout_improvement_alone", np.inf))
+    # the chamber's raw-evidence threshold likewise (session 22); the Windkessel has no such test
+    raw = raw_evidence_threshold(j["null_runs"], calibrate_chamber.FLOOR, calibrate_chamber.MARGIN)
+    assert j["raw_evidence_lower_bound"] == pytest.approx(raw, rel=1e-12)
+    assert f"raw-evidence threshold = max(5%, {calibrate_chamber.MARGIN:g} x that) = {100 * raw:.2f} %." \
+        in j["how_raw_evidence"]
+    assert "raw_evidence_lower_bound" not in load_threshold(NOM)
     # the chamber's later steps: the rule on its one-effect runs, each of whose first step named its effect
     later = j["later_runs"]
     assert len(later) >= 10 and all(r["first"].split("[")[0] == r["effect"] for r in later)
@@ -602,10 +665,11 @@ def test_an_extended_first_step_calibration_keeps_the_later_runs_and_sets_their_
 
     from verify.diagnose import calibrate_chamber as cc
 
-    def null(seed, gated, alone):
+    def null(seed, gated, alone, raw_low=None):
         return {"seed": seed, "best_family": "x", "best_improvement": alone, "best_gated_family": "y" if gated else None,
                 "best_gated_improvement": gated, "best_alone_family": "x", "best_alone_improvement": alone,
-                "chi2_nominal": 20.0, "chi2_final_profiled": 1.5}
+                "chi2_nominal": 20.0, "chi2_final_profiled": 1.5,
+                "best_raw_evidence_family": None if raw_low is None else "z", "best_raw_evidence_lower_bound": raw_low}
 
     later_run = {"seed": 60001, "effect": "gas_polytropic", "first": "gas_polytropic", "best_family": "g",
                  "best_improvement": 0.2718, "best_gated_family": "h", "best_gated_improvement": 0.045,
@@ -618,7 +682,7 @@ def test_an_extended_first_step_calibration_keeps_the_later_runs_and_sets_their_
                null_duration_s=60.0, seconds=100.0, **later)
     monkeypatch.setattr(cc, "THRESHOLD_DIR", tmp_path)
     asked = []
-    for new_run, moved in ((null(5016, 0.0, 0.20), False), (null(5016, 0.08, 0.20), True)):
+    for new_run, moved in ((null(5016, 0.0, 0.20), False), (null(5016, 0.08, 0.20, raw_low=0.06), True)):
         (tmp_path / "chamber.json").write_text(json.dumps(old))
         monkeypatch.setattr(cc, "null_statistics", lambda n, d, seed0, r=new_run: asked.append(seed0) or [r])
         assert cc.main(["--n", "30", "--extend", "--duration", "60"]) == 0
@@ -627,6 +691,9 @@ def test_an_extended_first_step_calibration_keeps_the_later_runs_and_sets_their_
         assert j["how"].startswith("46 synthetic bench recordings of 60 s without any effect (verify.synth seeds "
                                    "5000-5015, 5016-5045:")
         assert j["heldout_improvement"] == pytest.approx(1.25 * 0.08 if moved else 0.05)
+        assert j["raw_evidence_lower_bound"] == pytest.approx(1.25 * 0.06 if moved else 0.05)  # floored at 5 %
+        assert ("+6.00 % (z, seed 5016; 1 of 2 records" if moved else "none (no family of the 2 records") \
+            in j["how_raw_evidence"]
         # the later runs kept as they were, their thresholds set again with the first step's as the floor
         assert all(j[k] == later[k] for k in ("later_runs", "later_seeds", "later_diagnosed_at", "seconds_later"))
         assert j["heldout_improvement_later"] == pytest.approx(1.25 * 0.08 if moved else 1.25 * 0.045)
@@ -645,6 +712,61 @@ def test_an_extended_first_step_calibration_keeps_the_later_runs_and_sets_their_
     assert cc.main(["--n", "30", "--extend", "--duration", "30"]) == 2
     assert "field 'null_duration_s'" in capsys.readouterr().err
     assert (tmp_path / "chamber.json").read_bytes() == before and len(asked) == 3
+    # runs calibrated before the raw-evidence route lack its statistic: refused, saying how to add it
+    (tmp_path / "chamber.json").write_text(json.dumps(dict(old, null_runs=[
+        {k: v for k, v in old["null_runs"][0].items() if not k.startswith("best_raw_evidence")}])))
+    before = (tmp_path / "chamber.json").read_bytes()
+    assert cc.main(["--n", "30", "--extend", "--duration", "60"]) == 2
+    err = capsys.readouterr().err
+    assert "field 'null_runs'" in err and "first seed 5000" in err and "--raw-evidence LOG" in err
+    assert (tmp_path / "chamber.json").read_bytes() == before
+
+
+def test_the_raw_evidence_threshold_is_calibrated_on_the_committed_null_runs_rankings(tmp_path, monkeypatch, capsys):
+    """calibrate_chamber --raw-evidence LOG: each null run's ranking is read from LOG and must give back the run's
+    committed statistics; its raw-evidence statistic is added and the threshold set on them, the rest of the
+    file as it was. A run without a ranking, or one whose ranking gives other statistics, is refused, naming the
+    log, the field and the value, and the file is left as it was."""
+    import json
+
+    from verify.diagnose import calibrate_chamber as cc
+    from verify.diagnose.null_runs import best_of
+
+    rankings = {5000: [_null_ranking_row("a", 4.0, 1.0, +2.0), _null_ranking_row("b", 2.0, 30.0, -15.0, se_pct=5.0)],
+                5001: [_null_ranking_row("c", 6.0, 0.5, -3.0)]}
+    runs = [dict(seed=s, **{k: v for k, v in best_of(r).items() if not k.startswith("best_raw_evidence")},
+                 chi2_nominal=3.0, chi2_final_profiled=1.2) for s, r in rankings.items()]
+    old = {"nominal": "chamber", "heldout_improvement": 0.075, "heldout_improvement_alone": 0.05,
+           "unexplained_chi2": 2.4, "how": "h", "null_runs": runs, "later_runs": ["kept"]}
+    log = tmp_path / "rankings.jsonl"
+
+    def write_log(rows):
+        log.write_text("".join(json.dumps({"effect": "none", "seed": s, "named": "none", "correct": True,
+                                           "size_rel_noise": 0.0, "param_ok": None, "ranking": r}) + "\n"
+                               for s, r in rows.items()))
+
+    monkeypatch.setattr(cc, "THRESHOLD_DIR", tmp_path)
+    (tmp_path / "chamber.json").write_text(json.dumps(old))
+    write_log(rankings)
+    assert cc.main(["--raw-evidence", str(log)]) == 0
+    j = json.loads((tmp_path / "chamber.json").read_text())
+    assert j["null_runs"][0]["best_raw_evidence_family"] == "b" and j["null_runs"][1]["best_raw_evidence_family"] is None
+    assert j["null_runs"][0]["best_raw_evidence_lower_bound"] == pytest.approx((30.0 - 1.96 * 5.0) / 100)
+    assert j["raw_evidence_lower_bound"] == pytest.approx(1.25 * 0.202)
+    assert "+20.20 % (b, seed 5000; 1 of 2 records had such a family)" in capsys.readouterr().out
+    assert {k: v for k, v in j.items() if k not in ("null_runs", "raw_evidence_lower_bound", "how_raw_evidence")} \
+        == {k: v for k, v in old.items() if k != "null_runs"}
+    for rows, field in (({5000: rankings[5000]}, "seed"),
+                        ({**rankings, 5001: [_null_ranking_row("d", 6.0, 0.5, -3.0)]}, "best_family")):
+        (tmp_path / "chamber.json").write_text(json.dumps(old))
+        before = (tmp_path / "chamber.json").read_bytes()
+        write_log(rows)
+        assert cc.main(["--raw-evidence", str(log)]) == 2
+        err = capsys.readouterr().err
+        assert str(log) in err and f"field '{field}'" in err, err
+        assert (tmp_path / "chamber.json").read_bytes() == before
+    assert cc.main(["--raw-evidence", str(tmp_path / "missing.jsonl")]) == 2
+    assert "missing.jsonl" in capsys.readouterr().err
 
 
 def test_the_forward_search_judges_each_later_step_on_the_later_thresholds():
@@ -691,10 +813,11 @@ def test_the_committed_no_effect_rankings_give_back_every_chamber_null_run_of_th
     import json
 
     from verify.benchmarks.diagnose_chamber import read_log
-    from verify.diagnose.engine import THRESHOLD_DIR
+    from verify.diagnose.engine import THRESHOLD_DIR, naming_route
     from verify.diagnose.null_runs import best_of
 
-    runs = {r["seed"]: r for r in json.loads((THRESHOLD_DIR / "chamber.json").read_text())["null_runs"]}
+    thr = json.loads((THRESHOLD_DIR / "chamber.json").read_text())
+    runs = {r["seed"]: r for r in thr["null_runs"]}
     rows = read_log(ROOT / "data" / "benchmarks" / "chamber_null_rankings.jsonl")
     assert sorted(r["seed"] for r in rows) == sorted(runs)
     for r in rows:
@@ -704,3 +827,12 @@ def test_the_committed_no_effect_rankings_give_back_every_chamber_null_run_of_th
             assert got[k] == want[k], (r["seed"], k)
         for k in ("best_improvement", "best_gated_improvement", "best_alone_improvement"):  # logged to 4 figures
             assert got[k] == pytest.approx(want[k], rel=1e-3, abs=1e-6), (r["seed"], k)
+        # the raw-evidence statistic the threshold file keeps is these rankings' (calibrate_chamber --raw-evidence)
+        assert (got["best_raw_evidence_family"], got["best_raw_evidence_lower_bound"]) == (
+            want["best_raw_evidence_family"], want["best_raw_evidence_lower_bound"]), r["seed"]
+        # and at the committed thresholds no test names anything on them, the raw evidence included
+        assert r["named"] == "none" and not any(
+            naming_route(x["heldout_improvement_pct"] / 100, x["heldout_improvement_raw_pct"] / 100, x["delta_bic"],
+                         thr["heldout_improvement"], (x.get("side_evidence") or {}).get("verdict"),
+                         x["heldout_improvement_raw_se_pct"] / 100, thr["heldout_improvement_alone"],
+                         thr["raw_evidence_lower_bound"]) for x in r["ranking"]), r["seed"]

@@ -6,7 +6,9 @@ recordings WITH one effect (seeds 60000+, the families in turn), keeping the fir
 first-step calibration writes the file anew without them: they were calibrated at the old first-step
 thresholds, so `--later` must run again after it. `--extend` diagnoses N more recordings (`--n N`
 without an effect, `--later N` with one) from the seed after the last one used (``null_seeds``,
-``later_seeds``), and calibrates on the old runs and the new together.
+``later_seeds``), and calibrates on the old runs and the new together. `--raw-evidence LOG` adds the
+raw-evidence route's threshold, calibrated on the committed null runs' whole first-step rankings in LOG
+(``add_raw_evidence``), nothing diagnosed again.
 Each no-effect recording comes from `verify.synth`
 (random operating conditions, (estimate) parameters perturbed, sensor noise,
 DAQ, RK4 with 4 steps per tick unlike the diagnosis's Heun replay); every
@@ -36,8 +38,9 @@ from ref.errors import KitError
 from ref.recording import Recording
 from verify.diagnose.engine import THRESHOLD_DIR, Engine
 from verify.diagnose.nominal.chamber import Chamber
-from verify.diagnose.null_runs import (alone_summary, alone_threshold, gated_threshold, later_row, later_summary,
-                                      later_thresholds, null_row, null_summary)
+from verify.diagnose.null_runs import (alone_summary, alone_threshold, best_of, gated_threshold, later_row,
+                                      later_summary, later_thresholds, null_row, null_summary, raw_evidence_summary,
+                                      raw_evidence_threshold)
 from verify.synth import FAMILIES, synthesize
 
 MARGIN = 1.25      # CHOICE: threshold = 1.25 x the largest gated null improvement (and at least 5 %); the
@@ -165,6 +168,7 @@ def calibrate_first(n: int, duration_s: float, extend: bool = False) -> str:
            "unexplained_chi2": CHI2_MARGIN * float(chi2.max()),
            "how": how, "null_runs": rows, "null_seeds": ranges, "null_duration_s": duration_s,
            "seconds": round(seconds + time.time() - t0, 1)}
+    out.update(_raw_evidence_fields(out, path))
     if all(k in old for k in LATER_KEYS):
         out.update({k: old[k] for k in LATER_KEYS})
         out.update(_later_fields(out))
@@ -172,6 +176,54 @@ def calibrate_first(n: int, duration_s: float, extend: bool = False) -> str:
         out["how"] += " The later steps' thresholds were dropped: their file did not say what they were run at."
     write_json(path, out)
     return out["how"]
+
+
+def _raw_evidence_fields(data: dict, path) -> dict:
+    """The raw-evidence threshold and its text from a threshold file's null runs (a KitError naming the file where
+    a run has no statistic for it: runs calibrated before the route get it from ``add_raw_evidence``)."""
+    rows = data["null_runs"]
+    try:
+        thr = raw_evidence_threshold(rows, FLOOR, MARGIN)
+    except ValueError as exc:
+        raise KitError(f"{exc}; add it with --raw-evidence LOG (the runs' rankings)", file=path,
+                       field="null_runs") from None
+    return {"raw_evidence_lower_bound": thr, "how_raw_evidence": raw_evidence_summary(rows, FLOOR, MARGIN)}
+
+
+# the best_of statistics a committed null run and its ranking must agree on (the log keeps 4 figures)
+_CHECKED_FAMILIES = ("best_family", "best_gated_family", "best_alone_family")
+_CHECKED_VALUES = ("best_improvement", "best_gated_improvement", "best_alone_improvement")
+
+
+def add_raw_evidence(rankings) -> str:
+    """Calibrate the raw-evidence threshold (``engine.passes_raw_evidence``) on the committed null runs without
+    diagnosing them again: each run's whole first-step ranking is read from ``rankings`` (a case log of the same
+    records, ``data/benchmarks/chamber_null_rankings.jsonl``), checked to give back the run's committed
+    statistics, and its raw-evidence statistic added; thresholds/chamber.json is rewritten with the threshold
+    (everything else as it was). A KitError, and the file unchanged, where a run has no ranking or its ranking
+    does not give back its statistics."""
+    from verify.benchmarks.diagnose_chamber import ROW_KEYS, read_log
+
+    path = THRESHOLD_DIR / "chamber.json"
+    data = json.loads(path.read_text())
+    logged = {r["seed"]: r for r in read_log(rankings, (*ROW_KEYS, "ranking"))}
+    runs = []
+    for run in _field(data, path, "null_runs"):
+        if run["seed"] not in logged:
+            raise KitError("no ranking of this null run", file=rankings, field="seed", value=run["seed"])
+        got = best_of(logged[run["seed"]]["ranking"])
+        for k in _CHECKED_FAMILIES + _CHECKED_VALUES:
+            same = (got[k] == run[k] if k in _CHECKED_FAMILIES
+                    else math.isclose(got[k], run[k], rel_tol=1e-3, abs_tol=1e-6))
+            if not same:
+                raise KitError(f"seed {run['seed']}: its ranking gives {got[k]!r} where {path.name} has {run[k]!r}",
+                               file=rankings, field=k, value=got[k])
+        runs.append(dict(run, best_raw_evidence_family=got["best_raw_evidence_family"],
+                         best_raw_evidence_lower_bound=got["best_raw_evidence_lower_bound"]))
+    data["null_runs"] = runs
+    data.update(_raw_evidence_fields(data, path))
+    write_json(path, data)
+    return data["how_raw_evidence"]
 
 
 def _committed(data: dict, path, seeds_key: str, runs_key: str, seconds_key: str, duration_key: str,
@@ -202,11 +254,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="add the later steps' thresholds from N one-effect records (the first step's are kept)")
     ap.add_argument("--extend", action="store_true",
                     help="N more records after the committed ones (--n N, or --later N), calibrated on all of them")
+    ap.add_argument("--raw-evidence", metavar="LOG",
+                    help="calibrate the raw-evidence threshold on the committed null runs' rankings in LOG "
+                         "(nothing diagnosed)")
     args = ap.parse_args(argv)
     try:
-        how = (add_later(args.later, args.duration, args.extend) if args.later
-               else calibrate_first(args.n, args.duration, args.extend))
-    except KitError as e:
+        if args.raw_evidence:
+            how = add_raw_evidence(args.raw_evidence)
+        elif args.later:
+            how = add_later(args.later, args.duration, args.extend)
+        else:
+            how = calibrate_first(args.n, args.duration, args.extend)
+    except (KitError, OSError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(how)

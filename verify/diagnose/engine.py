@@ -32,6 +32,7 @@ MAX_FAMILIES = 3          # forward-search depth
 ALIAS_FLOORS = 0.2        # hypotheses closer than this many beat-average noise floors are tied
 BIC_DECISIVE = 10.0       # a BIC this much higher is 'very strong' evidence against (Kass and Raftery 1995)
 RAW_WORSE_Z = 2.0         # the raw held-out test fails a candidate worse by more than this many standard errors
+RAW_EVIDENCE_Z = 1.96     # the raw-evidence route's lower bound on the raw held-out improvement (two-sided 95 %)
 MAX_NFEV = 80             # least-squares iterations per fit (a good start is always given)
 # candidate fits run concurrently on this many threads: the machine's cores unless
 # COMPLIANCE_DIAG_THREADS (a positive integer; 1 = serial) says otherwise
@@ -342,11 +343,12 @@ class Engine:
         raw_se = float(np.std(share, ddof=1) * np.sqrt(share.size)) if share.size > 1 else 0.0
         d_bic = mc["bic"] - mb["bic"]
         gated, alone = self.thresholds_at(step)
-        sig = passes_naming_tests(imp, imp_raw, d_bic, gated, raw_se=raw_se, threshold_alone=alone)
+        sig = passes_naming_tests(imp, imp_raw, d_bic, gated, raw_se=raw_se, threshold_alone=alone,
+                                  threshold_raw_evidence=self.raw_evidence_at(step))
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
                     "heldout_improvement_raw_se": raw_se, "step": int(step),
                     "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
-        self._mark_alone(out)
+        self._mark_route(out)
         return out
 
     def thresholds_at(self, step: int) -> tuple[float, float]:
@@ -368,14 +370,29 @@ class Engine:
             alone = float(t.get("heldout_improvement_alone_later", alone))
         return gated, alone
 
-    def _mark_alone(self, cmp: dict) -> None:
-        """``named_on_heldout_alone``: significant, and only through ``passes_alone`` (the BIC does not support it)."""
+    def raw_evidence_at(self, step: int) -> float:
+        """The raw-evidence route's threshold (``passes_raw_evidence``) at forward-search step ``step``.
+
+        CHOICE (session 22): the first step only. It is calibrated on records without an effect (their whole
+        first-step rankings, ``calibrate_chamber --raw-evidence``); a later step's false names have no such
+        calibration, and a BIC-supported false later name is already the later steps' known weakness (31701,
+        70019). A threshold file without ``raw_evidence_lower_bound`` (the Windkessel's) shuts it (infinite)."""
+        return float(self.threshold.get("raw_evidence_lower_bound", np.inf)) if step == 1 else np.inf
+
+    def _mark_route(self, cmp: dict) -> None:
+        """Which test named a significant candidate, where it is not the gated one: ``named_on_heldout_alone``
+        (``passes_alone``: the BIC does not support it) or ``named_on_raw_evidence`` (``passes_raw_evidence``:
+        only the raw held-out error and a decisive BIC do)."""
         cmp.pop("named_on_heldout_alone", None)
-        if cmp["significant"] and not passes_naming_tests(
-                cmp["heldout_improvement"], cmp["heldout_improvement_raw"], cmp["delta_bic"],
-                self.thresholds_at(cmp["step"])[0], (cmp.get("side_evidence") or {}).get("verdict"),
-                cmp["heldout_improvement_raw_se"]):
+        cmp.pop("named_on_raw_evidence", None)
+        gated, alone = self.thresholds_at(cmp["step"])
+        route = naming_route(cmp["heldout_improvement"], cmp["heldout_improvement_raw"], cmp["delta_bic"], gated,
+                             (cmp.get("side_evidence") or {}).get("verdict"), cmp["heldout_improvement_raw_se"],
+                             alone, self.raw_evidence_at(cmp["step"]))
+        if route == "alone":
             cmp["named_on_heldout_alone"] = True
+        elif route == "raw_evidence":
+            cmp["named_on_raw_evidence"] = True
 
     def _side_evidence(self, base: Fit, cand: Fit, cmp: dict) -> None:
         """Add the nominal's independent evidence (``side_evidence``: candidate against base, on the held-out
@@ -397,10 +414,10 @@ class Engine:
         raw, raw_se = cmp["heldout_improvement_raw"], cmp["heldout_improvement_raw_se"]
         gated, alone = self.thresholds_at(cmp["step"])
         cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], raw, cmp["delta_bic"], gated,
-                                                 ev["verdict"], raw_se, alone)
+                                                 ev["verdict"], raw_se, alone, self.raw_evidence_at(cmp["step"]))
         if cmp["significant"] and not passes_raw_test(raw, raw_se):
             cmp["raw_test_waived"] = True
-        self._mark_alone(cmp)
+        self._mark_route(cmp)
 
     def run(self) -> Diagnosis:
         t0 = time.perf_counter()
@@ -668,7 +685,7 @@ def pick_among_tied(tied: Sequence[str], cmp: Mapping[str, dict],
 
 def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,
                         verdict: str | None = None, raw_se: float = 0.0,
-                        threshold_alone: float = np.inf) -> bool:
+                        threshold_alone: float = np.inf, threshold_raw_evidence: float = np.inf) -> bool:
     """The naming tests, in the one place they are written (``Engine.compare``, ``Engine._side_evidence``, and
     the thresholds' calibration, which asks with ``threshold=-inf`` what the other tests let through).
 
@@ -676,13 +693,53 @@ def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: f
     worse (``passes_raw_test``); the nominal's independent evidence (``verdict``), where there is any, vetoes a
     ``contradicted`` hypothesis and stands in for the raw test when it ``supported`` it. Or, without the BIC,
     a held-out improvement above ``threshold_alone`` and a raw held-out error that is not worse (``passes_alone``).
-    ``improvement`` and both thresholds in the same unit, as ``improvement_raw`` and ``raw_se``.
+    Or, below both thresholds, a raw held-out improvement whose lower bound is above ``threshold_raw_evidence``
+    with a decisively lower BIC (``passes_raw_evidence``).
+    ``improvement`` and the thresholds in the same unit, as ``improvement_raw`` and ``raw_se``.
     """
+    return naming_route(improvement, improvement_raw, delta_bic, threshold, verdict, raw_se, threshold_alone,
+                        threshold_raw_evidence) is not None
+
+
+def naming_route(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,
+                 verdict: str | None = None, raw_se: float = 0.0,
+                 threshold_alone: float = np.inf, threshold_raw_evidence: float = np.inf) -> str | None:
+    """Which of the naming tests (``passes_naming_tests``, the same arguments) a candidate passes first:
+    ``"gated"`` (the threshold, the BIC and the raw test), ``"alone"`` (``passes_alone``), ``"raw_evidence"``
+    (``passes_raw_evidence``), or None (not named); a ``contradicted`` verdict vetoes all three."""
     if verdict == "contradicted":
-        return False
-    return bool((improvement > threshold and delta_bic < 0.0
-                 and (passes_raw_test(improvement_raw, raw_se) or verdict == "supported"))
-                or passes_alone(improvement, improvement_raw, threshold_alone, raw_se))
+        return None
+    if (improvement > threshold and delta_bic < 0.0
+            and (passes_raw_test(improvement_raw, raw_se) or verdict == "supported")):
+        return "gated"
+    if passes_alone(improvement, improvement_raw, threshold_alone, raw_se):
+        return "alone"
+    if passes_raw_evidence(improvement, improvement_raw, delta_bic, threshold_raw_evidence, raw_se):
+        return "raw_evidence"
+    return None
+
+
+def raw_lower_bound(improvement_raw: float, raw_se: float) -> float:
+    """The raw held-out improvement's lower bound, ``RAW_EVIDENCE_Z`` standard errors below it."""
+    return improvement_raw - RAW_EVIDENCE_Z * raw_se
+
+
+def passes_raw_evidence(improvement: float, improvement_raw: float, delta_bic: float,
+                        threshold_raw_evidence: float, raw_se: float = 0.0) -> bool:
+    """The raw-evidence route: a raw held-out improvement whose lower bound (``raw_lower_bound``) is above
+    ``threshold_raw_evidence``, a BIC lower by at least ``BIC_DECISIVE``, and a positive profiled improvement.
+
+    CHOICE (session 22): the profiled threshold asks what no recalibration the training allows could explain;
+    an effect whose held-out footprint lies mostly along such a recalibration fails it however strongly the
+    raw held-out error and the training speak for it (valve_hysteresis 41200: profiled 7.5 %, raw
+    +59.6 +- 13.2 %, BIC -347; supply_droop 51301: profiled 3.3 %, raw +57.6 +- 2.3 %, BIC -1497). No
+    recalibration of the nominal buys such a fall of the raw held-out error on records without an effect: the
+    threshold is calibrated on their whole first-step rankings (``null_runs.raw_evidence_threshold``), like
+    the other two. The profiled improvement must still be positive, so some of the structure is the effect's
+    own, and side evidence that contradicts still vetoes (``naming_route``). A standard error of 0 (none
+    known) makes the bound the improvement itself."""
+    return bool(raw_lower_bound(improvement_raw, raw_se) > threshold_raw_evidence
+                and delta_bic <= -BIC_DECISIVE and improvement > 0.0)
 
 
 def passes_alone(improvement: float, improvement_raw: float, threshold_alone: float, raw_se: float = 0.0) -> bool:
@@ -741,7 +798,8 @@ def _rank_row(a: Augmentation, f: Fit, cmp: dict, base: Fit, groups: dict) -> di
             "heldout_improvement_unprofiled_pct": 100.0 * cmp["heldout_improvement_unprofiled"],
             "delta_aic": cmp["delta_aic"], "delta_bic": cmp["delta_bic"], "significant": cmp["significant"],
             "parameters": eff, "aliases": [k for k in groups.get(a.key, []) if k != a.key],
-            **{k: cmp[k] for k in ("side_evidence", "raw_test_waived", "named_on_heldout_alone") if k in cmp}}
+            **{k: cmp[k] for k in ("side_evidence", "raw_test_waived", "named_on_heldout_alone", "named_on_raw_evidence")
+               if k in cmp}}
 
 
 def _param_table(f: Fit, nominal_params: list[Param]) -> dict:
@@ -769,11 +827,13 @@ def load_threshold(nominal: NominalModel) -> dict:
             out = {"heldout_improvement": float(data["heldout_improvement"]),
                    "unexplained_chi2": float(data["unexplained_chi2"]), "calibrated": True,
                    "how": data.get("how", ""), "file": path.name}
-            for key in ("heldout_improvement_alone", "heldout_improvement_later", "heldout_improvement_alone_later"):
+            for key in ("heldout_improvement_alone", "heldout_improvement_later", "heldout_improvement_alone_later",
+                        "raw_evidence_lower_bound"):
                 if key in data:
                     out[key] = float(data[key])
-            if "how_later" in data:
-                out["how_later"] = data["how_later"]
+            for key in ("how_later", "how_raw_evidence"):
+                if key in data:
+                    out[key] = data[key]
             return out
     return dict(DEFAULT_THRESHOLD, calibrated=False, how="not calibrated: fallback values")
 

@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from verify.diagnose.base import Diagnosis
-from verify.diagnose.engine import passes_naming_tests, passes_raw_test
+from verify.diagnose.engine import BIC_DECISIVE, passes_naming_tests, passes_raw_test, raw_lower_bound
 
 
 def would_pass_other_tests(row: dict) -> bool:
@@ -34,6 +34,14 @@ def would_pass_alone(row: dict) -> bool:
     a raw held-out error not worse, and no contradicting side evidence; the BIC is not asked."""
     return ((row.get("side_evidence") or {}).get("verdict") != "contradicted"
             and passes_raw_test(row["heldout_improvement_raw_pct"], row.get("heldout_improvement_raw_se_pct", 0.0)))
+
+
+def would_pass_raw_evidence(row: dict) -> bool:
+    """A ranking row's candidate passes what stands beside the raw-evidence threshold
+    (``engine.passes_raw_evidence``): a BIC lower by at least ``BIC_DECISIVE``, a positive profiled improvement,
+    and no contradicting side evidence."""
+    return ((row.get("side_evidence") or {}).get("verdict") != "contradicted"
+            and row["delta_bic"] <= -BIC_DECISIVE and row["heldout_improvement_pct"] > 0.0)
 
 
 def null_row(seed: int, d: Diagnosis, n_candidates: int) -> dict:
@@ -52,12 +60,15 @@ def later_row(seed: int, effect: str, d: Diagnosis) -> dict | None:
     if (len(steps) < 2 or steps[0]["added"] is None or steps[0]["added"].split("[")[0] != effect
             or not steps[1]["ranking"]):
         return None
-    return {"seed": seed, "effect": effect, "first": steps[0]["added"], **best_of(steps[1]["ranking"])}
+    return {"seed": seed, "effect": effect, "first": steps[0]["added"],
+            **best_of(steps[1]["ranking"], raw_evidence=False)}  # a later step has no raw-evidence test
 
 
-def best_of(ranked: Sequence[dict]) -> dict:
+def best_of(ranked: Sequence[dict], raw_evidence: bool = True) -> dict:
     """A ranking's best family by held-out improvement, and the best of those that pass the other naming tests
-    (gated) and the raw test (alone): the statistics a threshold is calibrated on (fractions)."""
+    (gated) and the raw test (alone): the statistics a threshold is calibrated on (fractions). With
+    ``raw_evidence``, also the largest raw lower bound of a family the raw-evidence route's other tests let
+    through (``would_pass_raw_evidence``; None where none does)."""
     best = max(ranked, key=lambda r: r["heldout_improvement_pct"])
     out = {"best_family": best["key"], "best_improvement": best["heldout_improvement_pct"] / 100}
     for tag, test in (("gated", would_pass_other_tests), ("alone", would_pass_alone)):
@@ -65,6 +76,13 @@ def best_of(ranked: Sequence[dict]) -> dict:
         top = max(kept, key=lambda r: r["heldout_improvement_pct"]) if kept else None
         out[f"best_{tag}_family"] = top["key"] if top else None
         out[f"best_{tag}_improvement"] = top["heldout_improvement_pct"] / 100 if top else 0.0
+    if not raw_evidence:
+        return out
+    # the raw-evidence route's statistic is the raw improvement's lower bound, not the profiled improvement
+    lows = [(raw_lower_bound(r["heldout_improvement_raw_pct"], r.get("heldout_improvement_raw_se_pct", 0.0)) / 100,
+             r["key"]) for r in ranked if would_pass_raw_evidence(r)]
+    low, fam = max(lows) if lows else (None, None)
+    out.update(best_raw_evidence_family=fam, best_raw_evidence_lower_bound=low)
     return out
 
 
@@ -87,6 +105,31 @@ def alone_summary(rows: Sequence[dict], floor: float, margin: float) -> str:
             f"{100 * best['best_alone_improvement']:.2f} % ({best['best_alone_family']}, seed {best['seed']}); "
             f"held-out-alone threshold = max(the first, {margin:g} x that) = "
             f"{100 * alone_threshold(rows, floor, margin):.2f} %.")
+
+
+def raw_evidence_threshold(rows: Sequence[dict], floor: float, margin: float) -> float:
+    """The raw-evidence threshold (``engine.passes_raw_evidence``): ``margin`` x the largest lower bound of the raw
+    held-out improvement of a family that passed the route's other tests (``would_pass_raw_evidence``), and at
+    least ``floor``. A ValueError where a row lacks the statistic: it was calibrated before the route
+    (``calibrate_chamber --raw-evidence`` adds it from the committed rankings)."""
+    missing = [r["seed"] for r in rows if "best_raw_evidence_lower_bound" not in r]
+    if missing:
+        raise ValueError(f"null runs without the raw-evidence statistic, first seed {missing[0]}")
+    lows = [r["best_raw_evidence_lower_bound"] for r in rows if r["best_raw_evidence_lower_bound"] is not None]
+    return max(floor, margin * max(lows, default=0.0))
+
+
+def raw_evidence_summary(rows: Sequence[dict], floor: float, margin: float) -> str:
+    """The raw-evidence threshold's sentence for a calibration's ``how_raw_evidence``."""
+    kept = [r for r in rows if r["best_raw_evidence_family"] is not None]
+    top = max(kept, key=lambda r: r["best_raw_evidence_lower_bound"]) if kept else None
+    best = (f"{100 * top['best_raw_evidence_lower_bound']:+.2f} % ({top['best_raw_evidence_family']}, seed "
+            f"{top['seed']}; {len(kept)} of {len(rows)} records had such a family)" if top else
+            f"none (no family of the {len(rows)} records had one)")
+    return (f"Raw evidence (first step only): the largest lower bound of the raw held-out improvement of a family "
+            f"with a BIC lower by at least {BIC_DECISIVE:g} and a positive held-out improvement was {best}; "
+            f"raw-evidence threshold = max({floor:.0%}, {margin:g} x that) = "
+            f"{100 * raw_evidence_threshold(rows, floor, margin):.2f} %.")
 
 
 def null_summary(rows: Sequence[dict], floor: float, margin: float) -> str:

@@ -14,6 +14,7 @@ import io
 import numpy as np
 
 from verify.diagnose.base import Diagnosis, augmentation_classes
+from verify.diagnose.engine import BIC_DECISIVE
 
 
 def evidence_figure(diag: Diagnosis, channel: str | None = None):
@@ -123,9 +124,14 @@ def _pct(fraction: float | None) -> str:
 
 
 def _alone(r: dict) -> str:
-    """Why a significant row the BIC does not support was named (empty otherwise)."""
-    return (f" (named on the held-out test alone: the training's BIC, {r['delta_bic']:+.1f}, does not support it)"
-            if r.get("named_on_heldout_alone") else "")
+    """Why a significant row was named where the gated test did not name it (empty otherwise)."""
+    if r.get("named_on_heldout_alone"):
+        return f" (named on the held-out test alone: the training's BIC, {r['delta_bic']:+.1f}, does not support it)"
+    if r.get("named_on_raw_evidence"):
+        return (f" (named on the raw evidence: raw held-out error {r['heldout_improvement_raw_pct']:+.1f} +- "
+                f"{r.get('heldout_improvement_raw_se_pct', 0.0):.1f} % better and BIC {r['delta_bic']:+.1f}, below "
+                "the held-out threshold)")
+    return ""
 
 
 def fragment(diag: Diagnosis, figure_html: str) -> str:
@@ -154,7 +160,12 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
                  + (f"; or, whatever the BIC, a held-out improvement above {_pct(thr['heldout_improvement_alone'])} "
                     "and a raw held-out error not worse" if thr.get("heldout_improvement_alone") is not None
                     and np.isfinite(thr["heldout_improvement_alone"]) else "")
-                 + f". {html.escape(thr.get('how', ''))}</p>")
+                 + (f"; or, at the first step, a raw held-out improvement whose 95 % lower bound is above "
+                    f"{_pct(thr['raw_evidence_lower_bound'])}, a BIC lower by at least {BIC_DECISIVE:g} and a positive "
+                    "held-out improvement" if thr.get("raw_evidence_lower_bound") is not None
+                    and np.isfinite(thr["raw_evidence_lower_bound"]) else "")
+                 + f". {html.escape(thr.get('how', ''))}"
+                 + (f" {html.escape(thr['how_raw_evidence'])}" if thr.get("how_raw_evidence") else "") + "</p>")
     if "heldout_improvement_later" in thr:  # null (infinite) shuts a later step
         parts.append(f"<p>At the forward search's later steps: above {_pct(thr['heldout_improvement_later'])}, and "
                      f"{_pct(thr.get('heldout_improvement_alone_later'))} for the held-out test alone. "
