@@ -737,7 +737,8 @@ def passes_raw_evidence(improvement: float, improvement_raw: float, delta_bic: f
     threshold is calibrated on their whole first-step rankings (``null_runs.raw_evidence_threshold``), like
     the other two. The profiled improvement must still be positive, so some of the structure is the effect's
     own, and side evidence that contradicts still vetoes (``naming_route``). A standard error of 0 (none
-    known) makes the bound the improvement itself."""
+    known) makes the bound the improvement itself. The route was found by reading those two misses (session
+    21); a fourth replicate, drawn after it and run on the engine before it, judges it (docs/synth.md)."""
     return bool(raw_lower_bound(improvement_raw, raw_se) > threshold_raw_evidence
                 and delta_bic <= -BIC_DECISIVE and improvement > 0.0)
 
