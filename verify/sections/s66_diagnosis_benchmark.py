@@ -143,7 +143,9 @@ def _committed_logs() -> Callable[[str], list[dict]]:
 REPLICATES = (("chamber_replicate", "Replicate on fresh seeds"),
               ("chamber_replicate2", "Second replicate on fresh seeds (seeds 40000+, drawn in session 17)"),
               ("chamber_replicate3", "Third replicate on fresh seeds (seeds 50000+, drawn in session 20 on the "
-                                     "thresholds of 46 no-effect records)"))
+                                     "thresholds of 46 no-effect records)"),
+              ("chamber_replicate4", "Fourth replicate on fresh seeds (seeds 80000+, drawn in session 22 to judge "
+                                     "the raw-evidence route)"))
 
 
 def _replicate(logs: Callable[[str], list[dict]]) -> str:
