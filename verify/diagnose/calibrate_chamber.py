@@ -30,6 +30,7 @@ import json
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -178,7 +179,7 @@ def calibrate_first(n: int, duration_s: float, extend: bool = False) -> str:
     return out["how"]
 
 
-def _raw_evidence_fields(data: dict, path) -> dict:
+def _raw_evidence_fields(data: dict, path: Path) -> dict:
     """The raw-evidence threshold and its text from a threshold file's null runs (a KitError naming the file where
     a run has no statistic for it: runs calibrated before the route get it from ``add_raw_evidence``)."""
     rows = data["null_runs"]
@@ -195,7 +196,7 @@ _CHECKED_FAMILIES = ("best_family", "best_gated_family", "best_alone_family")
 _CHECKED_VALUES = ("best_improvement", "best_gated_improvement", "best_alone_improvement")
 
 
-def add_raw_evidence(rankings) -> str:
+def add_raw_evidence(rankings: str | Path) -> str:
     """Calibrate the raw-evidence threshold (``engine.passes_raw_evidence``) on the committed null runs without
     diagnosing them again: each run's whole first-step ranking is read from ``rankings`` (a case log of the same
     records, ``data/benchmarks/chamber_null_rankings.jsonl``), checked to give back the run's committed
