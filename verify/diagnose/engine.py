@@ -342,13 +342,10 @@ class Engine:
         share = (mb["J_raw_per_beat"] - mc["J_raw_per_beat"]) / mb["J_raw"] if mb["J_raw"] > 0 else np.zeros(1)
         raw_se = float(np.std(share, ddof=1) * np.sqrt(share.size)) if share.size > 1 else 0.0
         d_bic = mc["bic"] - mb["bic"]
-        gated, alone = self.thresholds_at(step)
-        sig = passes_naming_tests(imp, imp_raw, d_bic, gated, raw_se=raw_se, threshold_alone=alone,
-                                  threshold_raw_evidence=self.raw_evidence_at(step))
         out.update({"heldout_improvement": float(imp), "heldout_improvement_raw": float(imp_raw),
                     "heldout_improvement_raw_se": raw_se, "step": int(step),
-                    "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic), "significant": sig})
-        self._mark_route(out)
+                    "delta_aic": float(mc["aic"] - mb["aic"]), "delta_bic": float(d_bic)})
+        self._judge(out)
         return out
 
     def thresholds_at(self, step: int) -> tuple[float, float]:
@@ -379,16 +376,18 @@ class Engine:
         70019). A threshold file without ``raw_evidence_lower_bound`` (the Windkessel's) shuts it (infinite)."""
         return float(self.threshold.get("raw_evidence_lower_bound", np.inf)) if step == 1 else np.inf
 
-    def _mark_route(self, cmp: dict) -> None:
-        """Which test named a significant candidate, where it is not the gated one: ``named_on_heldout_alone``
-        (``passes_alone``: the BIC does not support it) or ``named_on_raw_evidence`` (``passes_raw_evidence``:
-        only the raw held-out error and a decisive BIC do)."""
+    def _judge(self, cmp: dict) -> None:
+        """A comparison's ``significant`` (the naming tests at its step's thresholds, its side evidence's verdict
+        included: ``naming_route``), and which test named it where that is not the gated one:
+        ``named_on_heldout_alone`` (``passes_alone``: the BIC does not support it) or ``named_on_raw_evidence``
+        (``passes_raw_evidence``: only the raw held-out error and a decisive BIC do)."""
         cmp.pop("named_on_heldout_alone", None)
         cmp.pop("named_on_raw_evidence", None)
         gated, alone = self.thresholds_at(cmp["step"])
         route = naming_route(cmp["heldout_improvement"], cmp["heldout_improvement_raw"], cmp["delta_bic"], gated,
                              (cmp.get("side_evidence") or {}).get("verdict"), cmp["heldout_improvement_raw_se"],
                              alone, self.raw_evidence_at(cmp["step"]))
+        cmp["significant"] = route is not None
         if route == "alone":
             cmp["named_on_heldout_alone"] = True
         elif route == "raw_evidence":
@@ -411,13 +410,10 @@ class Engine:
         if ev is None:
             return
         cmp["side_evidence"] = ev
+        self._judge(cmp)
         raw, raw_se = cmp["heldout_improvement_raw"], cmp["heldout_improvement_raw_se"]
-        gated, alone = self.thresholds_at(cmp["step"])
-        cmp["significant"] = passes_naming_tests(cmp["heldout_improvement"], raw, cmp["delta_bic"], gated,
-                                                 ev["verdict"], raw_se, alone, self.raw_evidence_at(cmp["step"]))
         if cmp["significant"] and not passes_raw_test(raw, raw_se):
             cmp["raw_test_waived"] = True
-        self._mark_route(cmp)
 
     def run(self) -> Diagnosis:
         t0 = time.perf_counter()
@@ -686,8 +682,9 @@ def pick_among_tied(tied: Sequence[str], cmp: Mapping[str, dict],
 def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,
                         verdict: str | None = None, raw_se: float = 0.0,
                         threshold_alone: float = np.inf, threshold_raw_evidence: float = np.inf) -> bool:
-    """The naming tests, in the one place they are written (``Engine.compare``, ``Engine._side_evidence``, and
-    the thresholds' calibration, which asks with ``threshold=-inf`` what the other tests let through).
+    """The naming tests, in the one place they are written (``naming_route``, which ``Engine._judge`` applies to
+    every comparison, and the thresholds' calibration, which asks with ``threshold=-inf`` what the other tests
+    let through).
 
     A held-out improvement (profiled) above the threshold, a lower BIC, and a raw held-out error that is not
     worse (``passes_raw_test``); the nominal's independent evidence (``verdict``), where there is any, vetoes a
