@@ -18,7 +18,8 @@ from typing import Sequence
 import numpy as np
 
 from verify.diagnose.base import Diagnosis
-from verify.diagnose.engine import BIC_DECISIVE, passes_naming_tests, passes_raw_test, raw_lower_bound
+from verify.diagnose.engine import (BIC_DECISIVE, passes_naming_tests, passes_raw_evidence, passes_raw_test,
+                                    raw_lower_bound)
 
 
 def would_pass_other_tests(row: dict) -> bool:
@@ -38,10 +39,11 @@ def would_pass_alone(row: dict) -> bool:
 
 def would_pass_raw_evidence(row: dict) -> bool:
     """A ranking row's candidate passes what stands beside the raw-evidence threshold
-    (``engine.passes_raw_evidence``): a BIC lower by at least ``BIC_DECISIVE``, a positive profiled improvement,
-    and no contradicting side evidence."""
+    (``engine.passes_raw_evidence`` with no threshold): a BIC lower by at least ``BIC_DECISIVE``, a positive
+    profiled improvement, and no contradicting side evidence."""
     return ((row.get("side_evidence") or {}).get("verdict") != "contradicted"
-            and row["delta_bic"] <= -BIC_DECISIVE and row["heldout_improvement_pct"] > 0.0)
+            and passes_raw_evidence(row["heldout_improvement_pct"], row["heldout_improvement_raw_pct"],
+                                    row["delta_bic"], -np.inf, row.get("heldout_improvement_raw_se_pct", 0.0)))
 
 
 def null_row(seed: int, d: Diagnosis, n_candidates: int) -> dict:

@@ -123,7 +123,7 @@ def _pct(fraction: float | None) -> str:
     return "infinity (shut)" if fraction is None or not np.isfinite(fraction) else f"{100 * fraction:.1f} %"
 
 
-def _alone(r: dict) -> str:
+def _named_how(r: dict) -> str:
     """Why a significant row was named where the gated test did not name it (empty otherwise)."""
     if r.get("named_on_heldout_alone"):
         return f" (named on the held-out test alone: the training's BIC, {r['delta_bic']:+.1f}, does not support it)"
@@ -209,7 +209,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
             row.append(f"{r['heldout_improvement_unprofiled_pct']:.2f} %")
         raw_se = f" +- {r['heldout_improvement_raw_se_pct']:.2f}" if r.get("heldout_improvement_raw_se_pct") else ""
         rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f}{raw_se} %", r["delta_aic"], r["delta_bic"],
-                           ("yes" if r["significant"] else "no") + _evidence(r) + _alone(r), pv + ties(r)])
+                           ("yes" if r["significant"] else "no") + _evidence(r) + _named_how(r), pv + ties(r)])
     head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
     head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(
