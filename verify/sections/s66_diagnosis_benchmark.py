@@ -15,6 +15,8 @@ import json
 from pathlib import Path
 from typing import Callable
 
+from verify.benchmarks.chamber_replicate import SAMPLE_LOGS
+
 ORDER = 66
 TITLE = "Diagnosis: the chamber benchmark (committed run)"
 RESULTS = Path(__file__).resolve().parents[2] / "data" / "benchmarks"
@@ -139,13 +141,15 @@ def _committed_logs() -> Callable[[str], list[dict]]:
     return logs
 
 
-# the committed replicates on fresh seeds (verify.benchmarks.chamber_replicate), each with its heading
-REPLICATES = (("chamber_replicate", "Replicate on fresh seeds"),
-              ("chamber_replicate2", "Second replicate on fresh seeds (seeds 40000+, drawn in session 17)"),
-              ("chamber_replicate3", "Third replicate on fresh seeds (seeds 50000+, drawn in session 20 on the "
-                                     "thresholds of 46 no-effect records)"),
-              ("chamber_replicate4", "Fourth replicate on fresh seeds (seeds 80000+, drawn in session 22 to judge "
-                                     "the raw-evidence route)"))
+# each committed replicate's heading; the samples themselves are chamber_replicate.SAMPLE_LOGS (a replicate
+# without a heading here stops the import rather than drop out of the report)
+_HEADINGS = {"chamber_replicate": "Replicate on fresh seeds",
+             "chamber_replicate2": "Second replicate on fresh seeds (seeds 40000+, drawn in session 17)",
+             "chamber_replicate3": "Third replicate on fresh seeds (seeds 50000+, drawn in session 20 on the "
+                                   "thresholds of 46 no-effect records)",
+             "chamber_replicate4": "Fourth replicate on fresh seeds (seeds 80000+, drawn in session 22 to judge "
+                                   "the raw-evidence route)"}
+REPLICATES = tuple((stem, _HEADINGS[stem]) for stem in SAMPLE_LOGS if stem != "chamber")
 
 
 def _replicate(logs: Callable[[str], list[dict]]) -> str:
@@ -177,7 +181,7 @@ def _replicate(logs: Callable[[str], list[dict]]) -> str:
     return "".join(out)
 
 
-SAMPLES = ("chamber.jsonl",) + tuple(f"{stem}.jsonl" for stem, _h in REPLICATES)
+SAMPLES = tuple(p.name for p in SAMPLE_LOGS.values())
 
 
 def _later_steps(logs: Callable[[str], list[dict]]) -> str:
