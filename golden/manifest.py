@@ -151,7 +151,44 @@ def load_manifest(vectors_dir: Path = VECTORS_DIR) -> dict:
     for k in ("firmware_sources", "generated", "sets"):
         if k not in man:
             raise KitError("missing key", file=path, field=k)
+    _check_structure(man, path)
     return man
+
+
+# Per-set keys that check, capture and `golden verify` (verify.model_check) index, and their JSON type.
+SET_KEYS = {"name": str, "stimulus": str, "vectors": str, "ticks": int, "stimulus_sha256": str,
+            "vectors_sha256": str, "records_sha256": str, "stimulus_bytes": int, "vectors_bytes": int}
+
+
+def _check_structure(man: dict, path: Path) -> None:
+    """KitError naming the key path and value where the manifest's shape is not FORMAT.md's, so
+    that check, capture and verify can index it without a TypeError or KeyError."""
+    from ref.user_values import short_value
+
+    for k in ("firmware_sources", "generated"):  # repo path -> SHA-256
+        m = man[k]
+        if not isinstance(m, dict):
+            raise KitError("must be an object (repo path -> SHA-256)", file=path, field=k, value=short_value(m))
+        for rel, digest in m.items():
+            if not isinstance(digest, str):
+                raise KitError("must be a SHA-256 string", file=path, field=f"{k}.{rel}", value=short_value(digest))
+    if not isinstance(man["sets"], list):
+        raise KitError("must be a list of set entries", file=path, field="sets", value=short_value(man["sets"]))
+    for i, e in enumerate(man["sets"]):
+        if not isinstance(e, dict):
+            raise KitError("set entry must be an object", file=path, field=f"sets[{i}]", value=short_value(e))
+        for key, typ in SET_KEYS.items():
+            if key not in e:
+                raise KitError("missing key", file=path, field=f"sets[{i}].{key}")
+            v = e[key]
+            if not isinstance(v, typ) or isinstance(v, bool):
+                raise KitError(f"must be {'an integer' if typ is int else 'a string'}", file=path,
+                               field=f"sets[{i}].{key}", value=short_value(v))
+        for key in ("stimulus", "vectors"):
+            # a file name beside the manifest: a path could point outside the vector folder
+            if e[key] in ("", ".", "..") or Path(e[key]).name != e[key]:
+                raise KitError("must be a file name in the vector folder", file=path, field=f"sets[{i}].{key}",
+                               value=e[key])
 
 
 def check(vectors_dir: Path = VECTORS_DIR, root: Path = ROOT, compiler: str = "gcc", rerun: bool = True,

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ref.errors import KitError
+from ref.user_values import short_value
 
 MAGIC = b"CKSTIM"
 VERSION = 1
@@ -179,6 +180,8 @@ def unpack_file(data: bytes, magic: bytes, source: str) -> tuple[int, bytes, dic
         meta = json.loads(data[HEADER.size:HEADER.size + meta_len].decode("utf-8")) if meta_len else {}
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise KitError(f"metadata is not JSON ({exc})", file=source, field="meta") from exc
+    if not isinstance(meta, dict):  # FORMAT.md: a JSON object; every user calls meta.get(...)
+        raise KitError("metadata must be a JSON object", file=source, field="meta", value=short_value(meta))
     if stream_len > MAX_STREAM_BYTES:
         raise KitError(f"stream length above the {MAX_STREAM_BYTES}-byte limit", file=source, field="stream_len",
                        value=stream_len)

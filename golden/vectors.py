@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ref.errors import KitError
+from ref.user_values import short_value
 from golden.stimulus import CODEC_LZMA, CODEC_RAW, pack_file, read_file_bytes, unpack_file
 
 MAGIC = b"CKVECT"
@@ -92,9 +93,22 @@ def write_vectors(path: str | Path, n_ticks: int, raw: bytes, meta: dict | None 
     return Path(path)
 
 
+# Result metadata keys that `compliance golden diff` uses (verify.result_diff), and their JSON type.
+RESULT_META_TYPES = {"stimulus": str, "stimulus_sha256": str}  # all JSON strings
+
+
+def check_result_meta(meta: dict, source: str | Path) -> None:
+    """KitError naming ``meta.KEY`` when a key that names the stimulus has the wrong type."""
+    for key, typ in RESULT_META_TYPES.items():
+        if key in meta and meta[key] is not None and not isinstance(meta[key], typ):
+            raise KitError("must be a JSON string", file=source, field=f"meta.{key}",
+                           value=short_value(meta[key]))
+
+
 def read_vectors(path: str | Path) -> Vectors:
     path = Path(path)
     n_ticks, raw, meta = unpack_file(read_file_bytes(path), MAGIC, str(path))
+    check_result_meta(meta, path)
     vec = decode_records(raw, n_ticks, str(path))
     vec.meta = meta
     return vec
@@ -108,7 +122,7 @@ def read_raw_records(path: str | Path) -> tuple[int, bytes]:
 
 
 __all__ = ["Vectors", "decode_records", "read_vectors", "write_vectors", "encode_vectors", "read_raw_records",
-           "FIELDS", "RECORD_FIXED", "MAGIC", "CODEC_RAW", "CODEC_LZMA"]
+           "check_result_meta", "FIELDS", "RECORD_FIXED", "MAGIC", "CODEC_RAW", "CODEC_LZMA"]
 
 
 FORMATS_MD = Path(__file__).resolve().parent / "firmware" / "FORMATS.md"

@@ -14,16 +14,52 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
+from ref.errors import KitError
+
 _UMASK = os.umask(0)
 os.umask(_UMASK)
+
+
+def _check_parents(target: Path, field: str) -> None:
+    """The folders above ``target`` exist or can be made: the nearest existing one is a writable folder."""
+    for parent in target.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise KitError("cannot write: a file is in the way of the output's folder", file=parent, field=field)
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise KitError("cannot write in this folder", file=parent, field=field)
+            return
+
+
+def check_out_dir(target: str | Path, field: str = "--out") -> Path:
+    """``target`` can become an output folder: it is one, or it can be made. Called before the work, so bad
+    output paths fail in a second, not after a simulation."""
+    target = Path(target)
+    if target.exists() and not target.is_dir():
+        raise KitError("exists and is not a folder", file=target, field=field)
+    if not target.exists():
+        _check_parents(target, field)
+    return target
+
+
+def check_out_file(target: str | Path, field: str = "--out") -> Path:
+    """``target`` can become an output file: it is not a folder, and its folder exists or can be made."""
+    target = Path(target)
+    if target.is_dir():
+        raise KitError("is a folder, not a file", file=target, field=field)
+    _check_parents(target, field)
+    return target
 
 
 @contextlib.contextmanager
 def atomic_path(target: str | Path, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success rename it over ``target``."""
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
+    target = check_out_file(target, field="output")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
+    except OSError as exc:  # named by the output, not by its temporary file
+        raise KitError(f"cannot write: {exc.strerror}", file=target, field="output") from exc
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; an output gets the usual mode
@@ -31,7 +67,10 @@ def atomic_path(target: str | Path, suffix: str = "") -> Iterator[Path]:
         yield tmp_path
         with open(tmp_path, "rb") as fh:
             os.fsync(fh.fileno())
-        os.replace(tmp_path, target)
+        try:
+            os.replace(tmp_path, target)
+        except OSError as exc:
+            raise KitError(f"cannot write: {exc.strerror}", file=target, field="output") from exc
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -54,18 +93,61 @@ def write_json(target: str | Path, obj: object) -> None:
 def atomic_dir(target: str | Path) -> Iterator[Path]:
     """Build a whole output directory in a sibling staging folder, then swap it in.
 
-    Files already in ``target`` that the new build does not write are kept.
+    Files already in ``target`` that the new build does not write are kept. Before anything in ``target``
+    changes, every staged file's place is checked (no folder where a file goes, no file where a folder goes);
+    a replacement that fails all the same puts back what it had replaced, so ``target`` holds the old set or
+    the new one.
     """
-    target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    target = check_out_dir(target)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    except OSError as exc:
+        raise KitError(f"cannot write: {exc.strerror}", file=target, field="--out") from exc
     try:
         yield staging
+        files = sorted(item.relative_to(staging) for item in staging.rglob("*") if item.is_file())
+        _check_places(target, files)
         target.mkdir(parents=True, exist_ok=True)
-        for item in staging.rglob("*"):
-            if item.is_file():
-                rel = item.relative_to(staging)
-                (target / rel).parent.mkdir(parents=True, exist_ok=True)
-                os.replace(item, target / rel)
+        _swap_in(staging, target, files)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+def _check_places(target: Path, files: list[Path]) -> None:
+    """Each staged file can take its place in ``target``: its path there is not a folder, and no file stands
+    where one of its folders goes."""
+    for rel in files:
+        dest = target / rel
+        if dest.is_dir():
+            raise KitError("a folder is in the way of an output file", file=dest, field="--out")
+        for parent in list(rel.parents)[:-1]:  # the folders inside target
+            if (target / parent).exists() and not (target / parent).is_dir():
+                raise KitError("a file is in the way of an output folder", file=target / parent, field="--out")
+
+
+def _swap_in(staging: Path, target: Path, files: list[Path]) -> None:
+    """Move ``files`` from ``staging`` into ``target``; the old files go to a backup first and come back if
+    a move fails."""
+    backup = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+    moved: list[Path] = []
+    try:
+        for rel in files:
+            dest = target / rel
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            if dest.exists():
+                (backup / rel).parent.mkdir(parents=True, exist_ok=True)
+                os.replace(dest, backup / rel)
+            moved.append(rel)
+            os.replace(staging / rel, dest)
+    except OSError as exc:
+        for rel in moved:  # undo: the new file out, the old one back
+            dest = target / rel
+            if dest.is_file() and not (staging / rel).exists():
+                dest.unlink()
+            if (backup / rel).exists():
+                os.replace(backup / rel, dest)
+        raise KitError(f"cannot write: {exc.strerror}; the old result is kept", file=exc.filename or target,
+                       field="--out") from exc
+    finally:
+        shutil.rmtree(backup, ignore_errors=True)

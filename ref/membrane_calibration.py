@@ -61,6 +61,7 @@ import numpy as np
 
 from ref.bench_params import BENCH, Membrane
 from ref.errors import KitError
+from ref.user_values import short_value
 
 COLUMNS = ("v_injected_mL", "w_mm")
 MIN_POINTS = 3
@@ -69,6 +70,10 @@ RMS_LIMIT_mL = 0.5
 MAX_LIMIT_mL = 1.0
 GAIN_LIMIT = 0.05
 LASER_ACCURACY_mm = 0.060  # the laser's stated accuracy (the paper: +-60 um)
+# CHOICE: |v_injected_mL| <= 10 L, twenty times the membrane's whole swept volume (about 480 mL
+# over its +-60 mm model range): no real injection comes near it, and it keeps the least squares
+# finite (volumes of 1e308 overflowed to gain, offset and residuals of +-inf).
+V_INJECTED_MAX_mL = 10_000.0
 
 
 @dataclass(frozen=True)
@@ -122,9 +127,9 @@ def _number(text: str, path: Path, line: int, col: str) -> float:
     try:
         x = float(text)
     except ValueError:
-        raise KitError("not a number", file=path, row=line, field=col, value=text) from None
+        raise KitError("not a number", file=path, row=line, field=col, value=short_value(text)) from None
     if not math.isfinite(x):
-        raise KitError("not a finite number", file=path, row=line, field=col, value=text)
+        raise KitError("not a finite number", file=path, row=line, field=col, value=short_value(text))
     return x
 
 
@@ -170,7 +175,11 @@ def read_calibration(path: str | Path) -> CalibrationData:
         if len(cells) != len(header):
             raise KitError(f"expected {len(header)} fields, got {len(cells)}", file=path, row=line_no,
                            value=s)
-        vs.append(_number(cells[idx["v_injected_mL"]], path, line_no, "v_injected_mL"))
+        v_mL = _number(cells[idx["v_injected_mL"]], path, line_no, "v_injected_mL")
+        if abs(v_mL) > V_INJECTED_MAX_mL:
+            raise KitError(f"injected volume out of range (|v| <= {V_INJECTED_MAX_mL:g} mL)", file=path,
+                           row=line_no, field="v_injected_mL", value=short_value(cells[idx["v_injected_mL"]]))
+        vs.append(v_mL)
         ws.append(_number(cells[idx["w_mm"]], path, line_no, "w_mm"))
         rows.append(line_no)
     if header is None:
@@ -240,10 +249,18 @@ def fit_calibration(data: CalibrationData, membrane: Membrane = BENCH.membrane,
     coef, *_ = np.linalg.lstsq(A, data.v_injected_mL, rcond=None)
     resid = data.v_injected_mL - A @ coef
     s2 = float(resid @ resid) / (n - n_par)
-    cov = s2 * np.linalg.inv(A.T @ A)
+    try:
+        cov = s2 * np.linalg.inv(A.T @ A)
+    except np.linalg.LinAlgError:  # deflections a few ulp apart: every row of A the same
+        cov = np.full((n_par, n_par), np.nan)
     gain = float(coef[0]) - 1.0
     gain_nl = gain if fit == "gain" else float(coef[1]) - 1.0
     std = np.sqrt(np.diag(cov))
+    if not (np.all(np.isfinite(coef)) and np.all(np.isfinite(std)) and np.all(np.isfinite(resid))):
+        # a non-finite gain or residual is no verdict (and --json would print Infinity, not JSON)
+        raise KitError(f"the '{fit}' fit is not finite: the deflections "
+                       f"{float(data.w_mm[0]):g}..{float(data.w_mm[-1]):g} mm do not determine it", file=data.path,
+                       field="w_mm", value=[float(data.w_mm[0]), float(data.w_mm[-1])])
     rms = float(np.sqrt(np.mean(resid**2)))
     mx = float(np.max(np.abs(resid)))
     reasons = []
@@ -252,8 +269,11 @@ def fit_calibration(data: CalibrationData, membrane: Membrane = BENCH.membrane,
     if mx > MAX_LIMIT_mL:
         reasons.append(f"max residual {mx:.2f} mL > {MAX_LIMIT_mL} mL")
     if reasons and fit == "gain" and n >= 4:
-        alt = fit_calibration(data, membrane, baseline_gain, fit="shape")
-        if alt.rms_mL <= RMS_LIMIT_mL and alt.max_abs_mL <= MAX_LIMIT_mL:
+        try:
+            alt: CalibrationFit | None = fit_calibration(data, membrane, baseline_gain, fit="shape")
+        except KitError:  # the hint's fit not determined: the "gain" verdict stands without it
+            alt = None
+        if alt is not None and alt.rms_mL <= RMS_LIMIT_mL and alt.max_abs_mL <= MAX_LIMIT_mL:
             reasons[-1] += " (the 'shape' fit meets the limits: the profile differs from the model's, try it)"
     if abs(gain - baseline_gain) > GAIN_LIMIT:
         reasons.append(f"gain {100 * gain:+.1f} % differs from baseline {100 * baseline_gain:+.1f} % "

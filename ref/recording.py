@@ -30,6 +30,7 @@ import pandas as pd
 
 from ref.atomic import atomic_path
 from ref.errors import KitError
+from ref.user_values import finite_float, parse_json_text, short_value
 
 FORMAT_ID = "compliance-recording/1"
 
@@ -52,6 +53,9 @@ TDMS_GROUP = "data"
 # CHOICE: TDMS properties hold only scalars; a sidecar value that is a list,
 # null or an empty object is stored as JSON text under "KEY:json".
 TDMS_JSON_SUFFIX = ":json"
+# CHOICE: every integer in a sidecar fits int64: TDMS stores integer properties as Int64 at most
+# (2**64 failed the conversion with struct.error), and 10**400 overflows a consumer's float().
+SIDECAR_INT_RANGE = (-(1 << 63), (1 << 63) - 1)
 
 
 @dataclass
@@ -93,15 +97,31 @@ def validate_sidecar(sidecar: object, file: str | Path) -> dict:
             raise KitError(f"sidecar is missing the required key '{key}'", file=file, field=key)
     if sidecar["format"] != FORMAT_ID:
         raise KitError(f"sidecar format must be '{FORMAT_ID}'", file=file, field="format", value=sidecar["format"])
+    _check_sidecar_ints(sidecar, file)
     rate = sidecar["sample_rate_hz"]
-    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not math.isfinite(rate) or rate <= 0:
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or finite_float(rate) is None or rate <= 0:
         raise KitError("sample rate must be a positive finite number (Hz)", file=file, field="sample_rate_hz",
-                       value=rate)
+                       value=short_value(rate))
     try:
         json.dumps(sidecar, allow_nan=False)
     except (TypeError, ValueError) as exc:
         raise KitError(f"sidecar is not representable as JSON: {exc}", file=file) from None
     return sidecar
+
+
+def _check_sidecar_ints(sidecar: dict, file: str | Path) -> None:
+    """KitError at the first integer outside SIDECAR_INT_RANGE, named by its key path (``pump.rate_bpm``)."""
+    lo, hi = SIDECAR_INT_RANGE
+    todo: list[tuple[str, object]] = [("", sidecar)]
+    while todo:  # iterative: a sidecar may be nested as deeply as the JSON parser allows
+        path, node = todo.pop()
+        if isinstance(node, dict):
+            todo.extend((f"{path}.{k}" if path else str(k), v) for k, v in reversed(node.items()))
+        elif isinstance(node, list):
+            todo.extend((f"{path}[{i}]", v) for i, v in reversed(list(enumerate(node))))
+        elif isinstance(node, int) and not isinstance(node, bool) and not lo <= node <= hi:
+            raise KitError("number out of range (a sidecar integer must fit int64)", file=file, field=path,
+                           value=short_value(node))
 
 
 def _first_true(mask: np.ndarray) -> int:
@@ -114,21 +134,23 @@ def _numeric_column(col: pd.Series, name: str, file: str | Path) -> np.ndarray:
     if kind in "mMcSUV" or isinstance(col.dtype, pd.CategoricalDtype):
         raise KitError(f"non-numeric column of type {col.dtype}", file=file, field=name, row=1,
                        value=_py(col.iloc[0]))
-    if kind == "b" and name != "enabled":
+    if kind == "b":  # True/False is not number syntax, for 'enabled' either (0 or 1)
         raise KitError("non-numeric (boolean) column", file=file, field=name, row=1, value=_py(col.iloc[0]))
-    if kind in "iufb":
+    if kind in "iuf":
         vals = col.to_numpy(dtype=float, na_value=np.nan)
     else:  # object: per cell, so the first bad row can be named
         num = pd.Series([_cell_number(x) for x in col], index=col.index, dtype=float)
         bad = num.isna().to_numpy() & col.notna().to_numpy()
         if bad.any():
             k = _first_true(bad)
-            raise KitError("non-numeric value", file=file, field=name, row=k + 1, value=_py(col.iloc[k]))
+            raise KitError("non-numeric value", file=file, field=name, row=k + 1,
+                           value=short_value(_py(col.iloc[k])))
         vals = num.to_numpy(dtype=float, na_value=np.nan)
     finite = np.isfinite(vals)
     if not finite.all():
         k = _first_true(~finite)
-        raise KitError("non-finite or missing value", file=file, field=name, row=k + 1, value=_py(col.iloc[k]))
+        raise KitError("non-finite or missing value", file=file, field=name, row=k + 1,
+                       value=short_value(_py(col.iloc[k])))
     return vals
 
 
@@ -137,7 +159,8 @@ def _cell_number(x: object) -> float:
     if isinstance(x, (bool, np.bool_)) or x is None:
         return math.nan
     if isinstance(x, (int, float, np.integer, np.floating)):
-        return float(x)
+        f = finite_float(x)  # pandas keeps a 400-digit CSV integer as a Python int: float() overflows
+        return f if f is not None else (math.inf if x > 0 else -math.inf)
     if isinstance(x, (str, bytes)):
         try:
             return parse_number(x.decode("utf-8", "replace") if isinstance(x, bytes) else x)
@@ -222,15 +245,7 @@ def sidecar_path(csv_path: str | Path) -> Path:
 
 
 def _parse_json_text(text: str, file: Path) -> object:
-    def _no_const(name: str) -> None:
-        raise KitError(f"sidecar holds {name}, which is not JSON", file=file)
-
-    try:
-        return json.loads(text, parse_constant=_no_const)
-    except json.JSONDecodeError as exc:
-        raise KitError(f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})", file=file) from None
-    except RecursionError:
-        raise KitError("JSON nested too deeply", file=file) from None
+    return parse_json_text(text, file, what="sidecar ")
 
 
 def _read_sidecar_file(path: Path) -> dict:
@@ -330,10 +345,10 @@ def _csv_strict(text: str, names: list[str], path: Path) -> pd.DataFrame:
                         x = parse_number(cell)
                     except ValueError:
                         raise KitError(f"non-numeric value (line {line})", file=path, field=req_idx[i], row=row,
-                                       value=cell) from None
+                                       value=short_value(cell)) from None
                     if not math.isfinite(x):
                         raise KitError(f"non-finite value (line {line})", file=path, field=req_idx[i], row=row,
-                                       value=cell)
+                                       value=short_value(cell))
                     cols[i].append(x)
                 else:
                     cols[i].append(cell)

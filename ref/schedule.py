@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -52,6 +53,7 @@ from ref.datapath_constants import INTERCEPT_MAX_mL, INTERCEPT_MIN_mL, SLOPE_MAX
 from ref.errors import KitError
 from ref.host_commands import (CMD_ENABLE, CMD_SET_INTEGRATOR, CMD_SET_LINEAR, CMD_SET_TABLE, EV_ORIFICE,
                                EV_PUMP)
+from ref.user_values import finite_float, short_value
 
 TABLE_P_LO_mmHg = -40.0
 TABLE_P_HI_mmHg = 300.0
@@ -114,7 +116,7 @@ class _V:
         self.file = file
 
     def err(self, path: str, value: object, msg: str) -> KitError:
-        return KitError(msg, file=self.file, field=path, value=value)
+        return KitError(msg, file=self.file, field=path, value=short_value(value))
 
     def table(self, obj: object, path: str, allowed: set[str], required: set[str] = frozenset()) -> dict:
         if not isinstance(obj, dict):
@@ -132,12 +134,13 @@ class _V:
         p = f"{path}.{key}" if path else key
         if isinstance(v, bool) or not isinstance(v, (int, float)):
             raise self.err(p, v, "expected a number")
-        x = float(v)
-        if not math.isfinite(x):
-            raise self.err(p, v, "expected a finite number")
+        x = finite_float(v)
         lo, hi, lo_inc, hi_inc = _RANGES[rng_key or key]
+        rng = f"{'[' if lo_inc else '('}{lo:g}, {hi:g}{']' if hi_inc else ')'}"
+        if x is None:  # nan, inf, or an integer beyond a double (float() would overflow)
+            raise self.err(p, v, "expected a finite number" if isinstance(v, float) else f"out of range {rng}")
         if (x < lo or (x == lo and not lo_inc)) or (x > hi or (x == hi and not hi_inc)):
-            raise self.err(p, v, f"out of range {'[' if lo_inc else '('}{lo:g}, {hi:g}{']' if hi_inc else ')'}")
+            raise self.err(p, v, f"out of range {rng}")
         return x
 
     def boolean(self, obj: dict, key: str, path: str) -> bool:
@@ -161,8 +164,8 @@ class _V:
         if not isinstance(v, list) or len(v) < 2:
             raise self.err(p, v, "expected a list of at least 2 numbers")
         for i, x in enumerate(v):
-            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(float(x)):
-                raise self.err(f"{p}[{i}]", x, "expected a finite number")
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or finite_float(x) is None:
+                raise self.err(f"{p}[{i}]", x, "expected a finite number (in range of a double)")
         return np.asarray(v, dtype=float)
 
 
@@ -182,6 +185,11 @@ def load_schedule_text(text: str, file: str, fmt: str, bench: Bench = BENCH) -> 
         data = tomllib.loads(text) if fmt == "toml" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         raise KitError(f"not valid {fmt.upper()}: {exc}", file=file) from exc
+    except ValueError:  # both parsers: Python's int-conversion limit
+        raise KitError(f"not valid {fmt.upper()}: number out of range (an integer of more than "
+                       f"{sys.get_int_max_str_digits()} digits)", file=file) from None
+    except RecursionError:
+        raise KitError(f"not valid {fmt.upper()}: nested too deeply", file=file) from None
     return parse_schedule(data, file, bench)
 
 
@@ -280,10 +288,13 @@ def parse_schedule(data: object, file: str = "<schedule>", bench: Bench = BENCH)
             sch.events.append((t, CMD_ENABLE, 1.0 if action == "enable" else 0.0, 0.0, 0.0))
         elif action == "set_integrator":
             val = ev["value_mV"]
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(float(val)) \
-                    or abs(float(val)) > integ_lim:
+            if isinstance(val, bool) or not isinstance(val, (int, float)) \
+                    or (isinstance(val, float) and not math.isfinite(val)):
                 raise v.err(f"{path}.value_mV", val, f"expected a number within +-{integ_lim:.2f} mV")
-            sch.events.append((t, CMD_SET_INTEGRATOR, float(val), 0.0, 0.0))
+            x = finite_float(val)  # None: an integer beyond a double
+            if x is None or abs(x) > integ_lim:
+                raise v.err(f"{path}.value_mV", val, f"out of range +-{integ_lim:.2f} mV (the integrator limit)")
+            sch.events.append((t, CMD_SET_INTEGRATOR, x, 0.0, 0.0))
         elif action == "pump":
             for j, key in enumerate(("rate_bpm", "systole_fraction", "stroke_volume_mL")):
                 if key in ev:

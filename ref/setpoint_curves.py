@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import MISSING, asdict, dataclass, fields
 from pathlib import Path
@@ -35,6 +34,7 @@ from ref.bench_params import BENCH
 from ref.datapath_constants import (DEFAULT_FORMAT, INTERCEPT_MAX_mL, INTERCEPT_MIN_mL, P_CONV_SHIFT,
                                     SLOPE_MAX_mL_per_mmHg, DatapathFormat, build_constants, fluid_code_to_p_mmHg)
 from ref.errors import KitError
+from ref.user_values import finite_float, parse_json_text, short_value
 
 V_SET_MIN_mL = BENCH.controller.v_set_min_mL
 V_SET_MAX_mL = BENCH.controller.v_set_max_mL
@@ -66,11 +66,12 @@ def _num(value: object, key: str, *, positive: bool = False) -> float:
     """A finite real number (not a bool), or KitError naming the key."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise KitError(f"must be a number, got {type(value).__name__}", field=key, value=value)
-    x = float(value)
-    if not math.isfinite(x):
-        raise KitError("must be finite", field=key, value=value)
+    x = finite_float(value)
+    if x is None:  # nan, inf, or an integer beyond a double (float() would overflow)
+        raise KitError("must be finite" if isinstance(value, (float, np.floating)) else
+                       "out of range (beyond a double)", field=key, value=short_value(value))
     if positive and x <= 0:
-        raise KitError("must be positive", field=key, value=value)
+        raise KitError("must be positive", field=key, value=short_value(value))
     return x
 
 
@@ -383,9 +384,10 @@ def validate_table(entries_q9_6: object, source: str | Path | None = None,
     for j, x in enumerate(arr):
         if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, float, np.integer, np.floating)):
             raise fail(j, f"{x!r} is not a number", x)
-        xf = float(x)
-        if not math.isfinite(xf):
-            raise fail(j, f"{x!r} is not finite", x)
+        xf = finite_float(x)
+        if xf is None:  # nan, inf, or an integer beyond a double (float() would overflow)
+            why = "does not fit int16" if isinstance(x, (int, np.integer)) else "is not finite"
+            raise fail(j, f"{short_value(x)!r} {why}", short_value(x))
         if isinstance(x, (float, np.floating)) and not xf.is_integer():
             raise fail(j, f"{x!r} is not an integer Q9.6 value", x)
         xi = int(x)
@@ -453,7 +455,7 @@ def curve_from_dict(d: object, source: str | Path = "<dict>") -> SetpointCurve:
             try:
                 v = _num(v, k)
             except KitError as exc:
-                raise KitError(exc.message, file=src, field=k, value=d[k]) from None
+                raise KitError(exc.message, file=src, field=k, value=exc.value) from None
         args[k] = v
     try:
         return cls(**args)
@@ -473,15 +475,7 @@ def load_curve_file(path: str | Path) -> SetpointCurve:
         raise KitError(f"not UTF-8 text (byte {exc.start})", file=path) from None
     suffix = path.suffix.lower()
     if suffix == ".json":
-        def _no_const(name: str) -> None:
-            raise KitError(f"holds {name}, which is not JSON", file=path)
-        try:
-            obj = json.loads(text, parse_constant=_no_const)
-        except json.JSONDecodeError as exc:
-            raise KitError(f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})", file=path) from None
-        except RecursionError:
-            raise KitError("JSON nested too deeply", file=path) from None
-        return curve_from_dict(obj, source=path)
+        return curve_from_dict(parse_json_text(text, path), source=path)
     if suffix == ".csv":
         return _points_from_csv(text, path)
     raise KitError(f"unknown curve file suffix '{path.suffix}' (expected .json or .csv)", file=path)

@@ -1,8 +1,8 @@
 """`compliance`: the kit's one command line.
 
 Each sub-command is a module in `verify/commands/` with ``register(subparsers)``
-that sets ``func(args) -> int``. Bad input (a `KitError`) prints one clear line
-on stderr and exits 2; nothing here does work itself.
+that sets ``func(args) -> int``. Bad input (a `KitError`, or an `OSError` on a
+path) prints one clear line on stderr and exits 2; nothing here does work itself.
 """
 
 from __future__ import annotations
@@ -30,6 +30,10 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except KitError as exc:
         print(f"compliance {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path the system refuses (unwritable, vanished, full disk): the user's to fix
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"compliance {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"compliance {args.command}: interrupted", file=sys.stderr)

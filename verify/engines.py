@@ -31,6 +31,8 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -160,27 +162,62 @@ def write_float_result(path: str | Path, cols: dict[str, np.ndarray], meta: dict
     return Path(path)
 
 
+# Per-tick int64 columns beside FLOAT_COLUMNS (the curve in effect; read by verify.result_diff).
+CURVE_COLUMNS = ("slope_q4_12", "curve_kind")
+
+
 def read_float_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
+    """Columns and meta of a float result; KitError naming the file and the field on bad input,
+    checked here once so that the users (verify.result_diff) can index the columns freely."""
+    from ref.user_values import short_value
+    from golden.vectors import check_result_meta
+
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             cols = {k: z[k] for k in z.files if k != "meta"}
-            meta = json.loads(str(z["meta"])) if "meta" in z.files else {}
-    except (OSError, ValueError) as exc:
+            meta_text = str(z["meta"]) if "meta" in z.files else "{}"
+    # a damaged zip fails in zipfile, zlib or numpy's header parser, as any of these
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         raise KitError(f"not a float result file ({exc})", file=path) from exc
+    try:
+        meta = json.loads(meta_text)
+    except json.JSONDecodeError as exc:
+        raise KitError(f"not a float result (meta is not JSON: {exc})", file=path, field="meta",
+                       value=short_value(meta_text)) from exc
+    if not isinstance(meta, dict):
+        raise KitError("not a float result (meta must be a JSON object)", file=path, field="meta",
+                       value=short_value(meta))
     if meta.get("format") != FLOAT_FORMAT:
         raise KitError(f"not a float result (format must be {FLOAT_FORMAT!r})", file=path, field="meta.format",
-                       value=meta.get("format"))
-    missing = [c for c in FLOAT_COLUMNS if c not in cols]
+                       value=short_value(meta.get("format")))
+    check_result_meta(meta, path)
+    missing = [c for c in (*FLOAT_COLUMNS, *CURVE_COLUMNS) if c not in cols]
     if missing:
-        raise KitError("missing columns", file=path, field=",".join(missing))
+        raise KitError("not a float result (missing columns)", file=path, field=",".join(missing))
+    n = None
+    for name in (*FLOAT_COLUMNS, *CURVE_COLUMNS):
+        a = cols[name]
+        # a non-.npy member loads as bytes; text or bool would fail (or compare wrongly) in the diff
+        if not isinstance(a, np.ndarray) or a.dtype.kind not in "iuf" or a.ndim != 1:
+            raise KitError("not a float result (column must be a 1-D numeric array)", file=path, field=name,
+                           value=short_value(a.dtype.str if isinstance(a, np.ndarray) else type(a).__name__))
+        if n is not None and len(a) != n:
+            raise KitError(f"not a float result ({len(a)} ticks, '{FLOAT_COLUMNS[0]}' has {n})", file=path,
+                           field=name, value=len(a))
+        n = len(a)
+        bad = np.flatnonzero(~np.isfinite(a))
+        if bad.size:  # NaN compares false with every bound: the diff would pass it silently
+            raise KitError(f"not a float result (non-finite value at tick {int(bad[0])})", file=path, field=name,
+                           value=float(a[bad[0]]))
     return cols, meta
 
 
 def run_engine(args: argparse.Namespace) -> int:
     from golden.stimulus import read_stimulus
+    from ref.atomic import check_out_file
 
-    stim_path, out = Path(args.stimulus), Path(args.out)
+    stim_path, out = Path(args.stimulus), check_out_file(args.out)  # before the run, not after it
     stim = read_stimulus(stim_path)  # KitError on a bad file
     digest = hashlib.sha256(stim_path.read_bytes()).hexdigest()
     meta = {"engine": args.engine, "stimulus": str(stim_path), "stimulus_sha256": digest, "n_ticks": stim.n_ticks}

@@ -135,6 +135,8 @@ def _diff_float_int(fpath: Path, ipath: Path, out) -> int:
     _same_stimulus(fmeta, vi.meta, fpath, ipath)
     if len(fl["dac"]) != vi.n_ticks:
         raise KitError(f"{len(fl['dac'])} float ticks vs {vi.n_ticks} integer ticks", file=fpath, field="n_ticks")
+    if vi.n_ticks == 0:  # the bound summary below takes maxima over the ticks
+        raise KitError("no ticks to compare", file=fpath, field="n_ticks", value=0)
     d, bnd, ok = float_vs_int_excess(fl, vi)
     print(f"float {fpath} vs integer {ipath}: compared against the derived float bounds "
           f"(docs/model_float_bound.md), not for equality; PI bounds on {int(ok.sum())} of {vi.n_ticks} ticks "

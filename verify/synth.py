@@ -671,15 +671,15 @@ def replay_truth(truth: dict, *, effect: bool = True, noise: bool = True, bench:
 
 
 def write_synth(s: Synth, out_dir: str | Path, fmt: str = "csv", name: str = "recording") -> Path:
-    """Write the recording (csv+json, parquet or tdms) and truth.json into ``out_dir``; the recording's path."""
-    from ref.atomic import write_json
+    """Write the recording (csv+json, parquet or tdms) and truth.json into ``out_dir``, as one set
+    (``ref.atomic.atomic_dir``: a failed write leaves the old set); the recording's path."""
+    from ref.atomic import atomic_dir, write_json
     from ref.recording import write_recording
 
     if fmt not in ("csv", "parquet", "tdms"):
         raise KitError("format must be csv, parquet or tdms", field="--format", value=fmt)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / f"{name}.{fmt}"
-    write_recording(s.recording, s.sidecar, path)
-    write_json(out / "truth.json", s.truth)
-    return path
+    with atomic_dir(out) as stage:
+        write_recording(s.recording, s.sidecar, stage / f"{name}.{fmt}")
+        write_json(stage / "truth.json", s.truth)
+    return out / f"{name}.{fmt}"

@@ -72,9 +72,9 @@ def _run(args: argparse.Namespace) -> int:
     seeds_n = _int_arg(args.seeds, "--seeds", 2, 50) if args.seeds is not None else (3 if args.quick else 5)
     if args.dask:
         check_dask(args.dask)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise KitError("exists and is not a folder", field="--out", value=str(out))
+    from ref.atomic import check_out_dir
+
+    out = check_out_dir(args.out)  # before the budget's runs, not after them
     t0 = time.time()
     budget = compute_budget(quick=args.quick, seeds=list(range(seeds_n)), workers=workers, dask_address=args.dask)
     budget["wall_time_s"] = time.time() - t0

@@ -117,8 +117,10 @@ def curve_frames(curve, tab, as_table: bool = False) -> list[bytes]:
 
 
 def _frames(args: argparse.Namespace) -> int:
-    from ref.atomic import write_text
+    from ref.atomic import check_out_file, write_text
 
+    if args.out:
+        check_out_file(args.out)
     curve, tab = check_file(args.file)
     frames = curve_frames(curve, tab, args.as_table)
     text = "".join(b.hex(" ") + "\n" for b in frames)
@@ -173,6 +175,9 @@ def write_experiment(out: str | Path, quick: bool = False, fmt: str = "csv", fig
     from ref.errors import KitError
     from ref.recording import write_recording
 
+    from ref.atomic import check_out_dir
+
+    check_out_dir(out)  # before the experiment, not after it
     if seed is not None and seed < 0:
         raise KitError("seed must be >= 0", field="--seed", value=seed)
     exp = run(quick, seed)

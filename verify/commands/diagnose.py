@@ -35,9 +35,12 @@ def _run(args: argparse.Namespace) -> int:
     from verify.diagnose.engine import diagnose
     from verify.diagnose.fda import read_fda_csv, sniff_layout
 
+    from ref.atomic import check_out_dir
+
     rec_path = Path(args.recording)
     if not rec_path.exists():
         raise KitError("no such file", file=rec_path)
+    check_out_dir(args.out)  # before the diagnosis, not after it
     layout = sniff_layout(rec_path)
     available = nominal_classes()
     if layout == "bench":

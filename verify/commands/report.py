@@ -15,8 +15,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ref.atomic import check_out_dir
     from verify.report import build_report
 
+    check_out_dir(args.out)  # before the sections run, not after them
     path = build_report(args.out, quick=args.quick)
     print(f"report written: {path}")
     return 0

@@ -34,6 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from ref.atomic import check_out_dir
+
+    check_out_dir(args.out)  # before the run, not after it
     if args.experiment == "nonlinear":
         from verify.commands.curve import write_experiment
 

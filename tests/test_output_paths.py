@@ -1,0 +1,198 @@
+"""Output paths the system refuses: each is a clear error naming the path, exit 2, before the work, and an
+existing result is the old set or the new one (ref.atomic; docs/bad_input.md, "Output paths")."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from pathlib import Path
+
+import pytest
+
+from ref.atomic import atomic_dir, atomic_path, check_out_dir, check_out_file
+from ref.errors import KitError
+from verify.cli import main
+
+
+def _digest(d: Path) -> dict[str, str]:
+    """Every file under ``d`` (hidden ones too) and its content hash."""
+    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(d.rglob("*")) if p.is_file()}
+
+
+def _old_set(d: Path) -> dict[str, str]:
+    d.mkdir()
+    (d / "a.txt").write_text("old a\n")
+    (d / "b.txt").write_text("old b\n")
+    return _digest(d)
+
+
+def test_check_out_dir_and_file_refuse_what_cannot_become_the_output(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    with pytest.raises(KitError, match="exists and is not a folder") as e:
+        check_out_dir(f)
+    assert str(f) in str(e.value) and "--out" in str(e.value)
+    with pytest.raises(KitError, match="a file is in the way") as e:
+        check_out_dir(f / "sub" / "deeper")
+    assert str(f) in str(e.value)
+    with pytest.raises(KitError, match="is a folder, not a file"):
+        check_out_file(tmp_path)
+    with pytest.raises(KitError, match="a file is in the way"):
+        check_out_file(f / "x.txt")
+    assert check_out_dir(tmp_path / "new" / "dir") == tmp_path / "new" / "dir"  # can be made: fine
+    assert not (tmp_path / "new").exists()  # a check makes nothing
+
+
+def test_atomic_dir_refuses_a_file_target_before_its_body_runs(tmp_path):
+    f = tmp_path / "afile"
+    f.write_text("keep\n")
+    ran = []
+    with pytest.raises(KitError, match="exists and is not a folder"):
+        with atomic_dir(f):
+            ran.append(1)
+    assert not ran and f.read_text() == "keep\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]  # no staging left
+
+
+def test_a_folder_in_the_way_of_one_output_file_changes_nothing(tmp_path):
+    out = tmp_path / "res"
+    before = _old_set(out)
+    (out / "c.txt").mkdir()  # a folder where the new set puts a file
+    (out / "c.txt" / "inside").write_text("mine\n")
+    before = _digest(out)
+    with pytest.raises(KitError, match="a folder is in the way of an output file") as e:
+        with atomic_dir(out) as stage:
+            for name in ("a.txt", "b.txt", "c.txt"):
+                (stage / name).write_text(f"new {name}\n")
+    assert str(out / "c.txt") in str(e.value)
+    assert _digest(out) == before  # a.txt and b.txt are the old ones
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_a_move_that_fails_midway_puts_the_old_files_back(tmp_path, monkeypatch):
+    import ref.atomic as A
+
+    out = tmp_path / "res"
+    before = _old_set(out)
+    real = os.replace
+    calls = []
+
+    def flaky(src, dst):
+        calls.append(Path(dst).name)
+        staged = Path(src).parent.name.startswith(".res.") and ".old." not in Path(src).parent.name
+        if Path(src).name == "b.txt" and staged:
+            raise OSError(28, "No space left on device", str(dst))
+        return real(src, dst)
+
+    monkeypatch.setattr(A.os, "replace", flaky)
+    with pytest.raises(KitError, match="No space left on device; the old result is kept"):
+        with atomic_dir(out) as stage:
+            for name in ("a.txt", "b.txt", "new.txt"):
+                (stage / name).write_text(f"new {name}\n")
+    monkeypatch.setattr(A.os, "replace", real)
+    assert "a.txt" in calls  # a.txt had been swapped in before b.txt failed
+    assert _digest(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+def test_atomic_path_names_the_output_not_its_temporary_file(tmp_path):
+    d = tmp_path / "isdir.parquet"
+    d.mkdir()
+    with pytest.raises(KitError) as e:
+        with atomic_path(d):
+            pass
+    assert str(d) in str(e.value) and ".tmp" not in str(e.value)
+
+
+def test_a_csv_pair_whose_sidecar_place_is_a_folder_leaves_the_old_csv(tmp_path):
+    from ref.recording import FORMAT_ID, write_recording
+    from tests.test_bad_input_catalogue import _frame
+
+    csv = tmp_path / "pair.csv"
+    csv.write_text("old\n")
+    (tmp_path / "pair.json").mkdir()
+    (tmp_path / "pair.json" / "x").write_text("x")
+    with pytest.raises(KitError) as e:
+        write_recording(_frame(), {"format": FORMAT_ID, "sample_rate_hz": 512}, csv)
+    assert str(tmp_path / "pair.json") in str(e.value)
+    assert csv.read_text() == "old\n"
+
+
+def test_write_synth_replaces_the_whole_set_or_nothing(tmp_path):
+    from types import SimpleNamespace
+
+    from ref.recording import FORMAT_ID
+    from tests.test_bad_input_catalogue import _frame
+    from verify.synth import write_synth
+
+    def synth(seed: int) -> SimpleNamespace:  # what write_synth reads of a Synth, without its minute of runs
+        return SimpleNamespace(recording=_frame(), sidecar={"format": FORMAT_ID, "sample_rate_hz": 512, "seed": seed},
+                               truth={"effect": "none", "seed": seed})
+
+    out = tmp_path / "res"
+    assert write_synth(synth(1), out) == out / "recording.csv"
+    assert sorted(p.name for p in out.iterdir()) == ["recording.csv", "recording.json", "truth.json"]
+    (out / "truth.json").unlink()
+    (out / "truth.json").mkdir()
+    before = _digest(out)
+    with pytest.raises(KitError, match="a folder is in the way"):
+        write_synth(synth(2), out)
+    assert _digest(out) == before  # recording.csv and .json are still seed 1's
+
+
+@pytest.mark.parametrize("argv", [
+    ["synth", "--effect", "none", "--seed", "1", "--duration", "5", "--out", "{f}"],
+    ["simulate", "--experiment", "staircase", "--out", "{f}"],
+    ["simulate", "--experiment", "nonlinear", "--out", "{f}/sub"],
+    ["tune", "--quick", "--no-rate", "--out", "{f}"],
+    ["budget", "--quick", "--out", "{f}"],
+    ["report", "--quick", "--out", "{f}/sub"],
+    ["curve", "frames", "ref/data/curves/arctan_aorta.json", "--out", "{f}/x.txt"],
+    ["golden", "run", "--engine", "model", "--stimulus", "golden/vectors/edge_protocol.stim", "--out", "{f}/m.vec"],
+])
+def test_a_bad_out_path_fails_at_once_naming_it(argv, tmp_path, capsys, monkeypatch):
+    """Each command checks --out before its work: these would take minutes if they got that far (a stub that
+    fails the test stands in for the work where the command has one entry point to it)."""
+    import time
+
+    import verify.tuning
+    import ref.experiments
+
+    def work(*_a, **_k):
+        raise AssertionError("the work started before --out was checked")
+
+    monkeypatch.setattr(ref.experiments, "run_schedule", work)
+    monkeypatch.setattr(verify.tuning, "tune", work)
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    f = tmp_path / "afile"
+    f.write_text("keep\n")
+    t0 = time.perf_counter()
+    assert main([a.replace("{f}", str(f)) for a in argv]) == 2
+    err = capsys.readouterr().err
+    assert str(f) in err and "--out" in err and "Traceback" not in err
+    assert time.perf_counter() - t0 < 5.0 and f.read_text() == "keep\n"
+
+
+@pytest.mark.parametrize("command", [["synth", "--effect", "none", "--out", "{d}"],
+                                     ["tune", "--quick", "--out", "{d}"],
+                                     ["panel", "--no-browser", "--port", "0"]])
+def test_a_negative_seed_is_refused(command, tmp_path, capsys):
+    argv = [a.replace("{d}", str(tmp_path / "o")) for a in command] + ["--seed", "-1"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "field '--seed'" in err and "value -1" in err and "seed must be >= 0" in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_an_os_error_on_a_path_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
+    """The CLI's backstop: a path the system refuses where no check foresaw it."""
+    import verify.commands.report as R
+
+    def refused(_args):
+        raise PermissionError(13, "Permission denied", str(tmp_path / "locked"))
+
+    monkeypatch.setattr(R, "_run", refused)  # register() binds it when main builds the parser
+    assert main(["report"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"compliance report: error: {tmp_path / 'locked'}: Permission denied"]
