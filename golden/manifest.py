@@ -15,7 +15,6 @@ anything in ``check``.
 from __future__ import annotations
 
 import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -137,11 +136,13 @@ def capture(vectors_dir: Path = VECTORS_DIR, sets: Iterable[str] | None = None, 
 
 def load_manifest(vectors_dir: Path = VECTORS_DIR) -> dict:
     path = Path(vectors_dir) / MANIFEST_NAME
+    from ref.user_values import parse_json_text
+
     try:
-        man = json.loads(path.read_text(encoding="utf-8"))
+        man = parse_json_text(path.read_text(encoding="utf-8"), path)
     except FileNotFoundError as exc:
         raise KitError("no manifest: run `compliance golden capture`", file=path) from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+    except UnicodeDecodeError as exc:
         raise KitError(f"not JSON ({exc})", file=path) from exc
     except OSError as exc:
         raise KitError(f"cannot read ({exc.strerror})", file=path) from exc

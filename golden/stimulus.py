@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from ref.errors import KitError
-from ref.user_values import short_value
+from ref.user_values import parse_json_text, short_value
 
 MAGIC = b"CKSTIM"
 VERSION = 1
@@ -177,9 +177,10 @@ def unpack_file(data: bytes, magic: bytes, source: str) -> tuple[int, bytes, dic
     if HEADER.size + meta_len > len(data):
         raise KitError("metadata runs past the end of the file", file=source, field="meta_len", value=meta_len)
     try:
-        meta = json.loads(data[HEADER.size:HEADER.size + meta_len].decode("utf-8")) if meta_len else {}
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        meta_text = data[HEADER.size:HEADER.size + meta_len].decode("utf-8")
+    except UnicodeDecodeError as exc:
         raise KitError(f"metadata is not JSON ({exc})", file=source, field="meta") from exc
+    meta = parse_json_text(meta_text, source, "metadata ", field="meta") if meta_len else {}
     if not isinstance(meta, dict):  # FORMAT.md: a JSON object; every user calls meta.get(...)
         raise KitError("metadata must be a JSON object", file=source, field="meta", value=short_value(meta))
     if stream_len > MAX_STREAM_BYTES:

@@ -21,23 +21,38 @@ os.umask(_UMASK)
 
 
 def _check_parents(target: Path, field: str) -> None:
-    """The folders above ``target`` exist or can be made: the nearest existing one is a writable folder."""
+    """The folders above ``target`` exist or can be made: the nearest existing one is a folder a file can be
+    made in. Tried, not asked: permission bits do not bind root, and /proc or a read-only mount refuse anyway."""
     for parent in target.parents:
         if parent.exists():
             if not parent.is_dir():
                 raise KitError("cannot write: a file is in the way of the output's folder", file=parent, field=field)
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise KitError("cannot write in this folder", file=parent, field=field)
+            try:
+                os.rmdir(tempfile.mkdtemp(prefix=".probe.", dir=parent))
+            except OSError as exc:
+                raise KitError(f"cannot write in this folder: {exc.strerror}", file=parent, field=field) from None
             return
+
+
+def _resolved(target: Path, field: str) -> Path:
+    """``target`` with a symbolic link followed, so a result goes where the link points and its staging folder
+    sits on the same file system; a broken link is refused."""
+    if target.is_symlink():
+        if not target.exists():
+            raise KitError("is a broken symbolic link", file=target, field=field, value=os.readlink(target))
+        return Path(os.path.realpath(target))
+    return target
 
 
 def check_out_dir(target: str | Path, field: str = "--out") -> Path:
     """``target`` can become an output folder: it is one, or it can be made. Called before the work, so bad
     output paths fail in a second, not after a simulation."""
-    target = Path(target)
+    target = _resolved(Path(target), field)
     if target.exists() and not target.is_dir():
         raise KitError("exists and is not a folder", file=target, field=field)
-    if not target.exists():
+    # the result lands in target, its staging folder beside it: both places must take a new entry
+    _check_parents(target / "probe", field)
+    if target.exists():
         _check_parents(target, field)
     return target
 
@@ -147,7 +162,7 @@ def _swap_in(staging: Path, target: Path, files: list[Path]) -> None:
                 dest.unlink()
             if (backup / rel).exists():
                 os.replace(backup / rel, dest)
-        raise KitError(f"cannot write: {exc.strerror}; the old result is kept", file=exc.filename or target,
+        raise KitError(f"cannot write: {exc.strerror}; the folder is as it was", file=target,
                        field="--out") from exc
     finally:
         shutil.rmtree(backup, ignore_errors=True)

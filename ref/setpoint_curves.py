@@ -435,9 +435,9 @@ def curve_from_dict(d: object, source: str | Path = "<dict>") -> SetpointCurve:
     for k, v in d.items():
         if k not in keys and k not in _META_KEYS:
             raise KitError(f"unknown key for a {kind} curve (expected {', '.join(keys)})", file=src, field=str(k),
-                           value=v)
+                           value=short_value(v))
         if k in ("name", "notes") and not isinstance(v, str):
-            raise KitError("must be text", file=src, field=k, value=v)
+            raise KitError("must be text", file=src, field=k, value=short_value(v))
     optional = {f.name for f in fields(cls) if f.default is not MISSING}  # type: ignore[arg-type]
     missing = [k for k in keys if k not in d and k not in optional]
     if missing:

@@ -41,23 +41,28 @@ def short_value(x: object, limit: int = SHORT_VALUE_CHARS) -> object:
         return x if len(text) <= limit else text[:limit] + "..."
     if isinstance(x, str):
         return x if len(x) <= limit else x[:limit] + "..."
-    text = repr(x)
+    try:
+        text = repr(x)
+    except ValueError:  # a structure holding an integer beyond the int-to-text limit
+        return f"<{type(x).__name__} too large to show>"
     return x if len(text) <= limit else text[:limit] + "..."
 
 
-def parse_json_text(text: str, file: str | Path, what: str = "") -> object:
-    """``json.loads`` of a user's file, every failure a KitError naming the file: a syntax error,
-    NaN/Infinity (not JSON), an integer of more than 4300 digits (Python's int-conversion limit,
-    a ValueError) and nesting deeper than the recursion limit. ``what`` prefixes the NaN message."""
+def parse_json_text(text: str, file: str | Path, what: str = "", field: str | None = None) -> object:
+    """``json.loads`` of a user's file (or of its ``field``, JSON inside a binary header), every failure a
+    KitError naming the file: a syntax error, NaN/Infinity (not JSON), an integer of more than 4300 digits
+    (Python's int-conversion limit, a ValueError) and nesting deeper than the recursion limit. ``what``
+    prefixes the NaN message."""
     def _no_const(name: str) -> None:
-        raise KitError(f"{what}holds {name}, which is not JSON", file=file)
+        raise KitError(f"{what}holds {name}, which is not JSON", file=file, field=field)
 
     try:
         return json.loads(text, parse_constant=_no_const)
     except json.JSONDecodeError as exc:
-        raise KitError(f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})", file=file) from None
+        raise KitError(f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})", file=file,
+                       field=field) from None
     except ValueError:  # the only other ValueError json.loads raises: the int-conversion limit
         raise KitError(f"not valid JSON: number out of range (an integer of more than "
-                       f"{sys.get_int_max_str_digits()} digits)", file=file) from None
+                       f"{sys.get_int_max_str_digits()} digits)", file=file, field=field) from None
     except RecursionError:
-        raise KitError("JSON nested too deeply", file=file) from None
+        raise KitError("JSON nested too deeply", file=file, field=field) from None

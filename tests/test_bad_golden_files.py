@@ -177,3 +177,27 @@ def test_committed_manifest_still_loads(tmp_path):
     d = tmp_path / "vectors"
     shutil.copytree(VECTORS_DIR, d)
     assert len(load_manifest(d)["sets"]) >= 1
+
+
+# ---- 4. JSON a parser refuses inside a header, a result or a manifest ------------------------------------
+HUGE_INT = "1" + "0" * 5000  # beyond Python's 4300-digit int-conversion limit
+DEEP = "[" * 100_000 + "]" * 100_000  # beyond the recursion limit
+
+
+@pytest.mark.parametrize("meta_text,why", [('{"x": ' + HUGE_INT + "}", "number out of range"),
+                                           (DEEP, "nested too deeply")])
+def test_meta_json_beyond_the_parser_is_a_kit_error(tmp_path, capsys, good_npz, meta_text, why):
+    from golden.stimulus import HEADER, VERSION, _compress
+
+    n, raw = read_raw_records(VEC)
+    meta_b = meta_text.encode()
+    vec = tmp_path / "bad.vec"
+    vec.write_bytes(HEADER.pack(MAGIC, VERSION, CODEC_LZMA, 0, 0, n, len(raw), len(meta_b)) + meta_b
+                    + _compress(raw, CODEC_LZMA))
+    _assert_kit_error(["golden", "diff", str(VEC), str(vec)], capsys, "bad.vec", "'meta'", why)
+    npz = _npz(tmp_path / "bad.npz", good_npz, meta=np.array(meta_text))
+    _assert_kit_error(["golden", "diff", str(npz), str(VEC)], capsys, "bad.npz", "'meta'", why)
+    d = tmp_path / "vectors"
+    d.mkdir()
+    (d / MANIFEST_NAME).write_text(meta_text)
+    _assert_kit_error(["golden", "check", "--vectors", str(d), "--no-rerun"], capsys, MANIFEST_NAME, why)

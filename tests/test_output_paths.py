@@ -86,7 +86,7 @@ def test_a_move_that_fails_midway_puts_the_old_files_back(tmp_path, monkeypatch)
         return real(src, dst)
 
     monkeypatch.setattr(A.os, "replace", flaky)
-    with pytest.raises(KitError, match="No space left on device; the old result is kept"):
+    with pytest.raises(KitError, match="No space left on device; the folder is as it was"):
         with atomic_dir(out) as stage:
             for name in ("a.txt", "b.txt", "new.txt"):
                 (stage / name).write_text(f"new {name}\n")
@@ -196,3 +196,58 @@ def test_an_os_error_on_a_path_is_one_line_and_exit_2(tmp_path, capsys, monkeypa
     assert main(["report"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == [f"compliance report: error: {tmp_path / 'locked'}: Permission denied"]
+
+
+def test_a_folder_the_system_refuses_is_found_by_trying_not_by_permission_bits(tmp_path):
+    """/proc takes no new entry even for root, whom permission bits do not bind."""
+    with pytest.raises(KitError, match="cannot write in this folder") as e:
+        check_out_dir("/proc/compliance-out")
+    assert str(e.value).startswith("/proc, field '--out'")
+    with pytest.raises(KitError, match="cannot write in this folder"):
+        check_out_file("/proc/compliance-frames.txt")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    check_out_dir(tmp_path / "fine")
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # the probe leaves nothing
+
+
+def test_a_linked_out_folder_is_written_through_the_link_and_a_broken_link_is_refused(tmp_path):
+    real = tmp_path / "real"
+    real.mkdir()
+    (real / "a.txt").write_text("old a\n")
+    link = tmp_path / "link"
+    link.symlink_to(real)
+    with atomic_dir(link) as stage:
+        (stage / "a.txt").write_text("new a\n")
+    assert link.is_symlink() and (real / "a.txt").read_text() == "new a\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+    broken = tmp_path / "broken"
+    broken.symlink_to(tmp_path / "nowhere")
+    with pytest.raises(KitError, match="is a broken symbolic link") as e:
+        check_out_dir(broken)
+    assert str(broken) in str(e.value) and "nowhere" in str(e.value)
+
+
+def test_a_seed_beyond_a_schedule_seed_is_refused_before_the_run(tmp_path, capsys, monkeypatch):
+    import ref.experiments
+
+    def work(*_a, **_k):
+        raise AssertionError("the run started before --seed was checked")
+
+    monkeypatch.setattr(ref.experiments, "run_schedule", work)
+    big = str(2**70)
+    assert main(["simulate", "--experiment", "staircase", "--seed", big, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "field '--seed'" in err and big in err and "0..4294967295" in err
+    assert main(["simulate", "--experiment", "nonlinear", "--seed", big, "--out", str(tmp_path / "o")]) == 2
+    assert "field '--seed'" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_short_value_keeps_a_message_readable():
+    from ref.user_values import short_value
+
+    assert short_value(12) == 12 and short_value("abc") == "abc" and short_value(1.5) == 1.5
+    assert short_value(10**400) == "1" + "0" * 19 + "..."
+    assert short_value("x" * 50) == "x" * 20 + "..."
+    assert short_value({"a": 10**400}) == "{'a': 10000000000000..."
+    assert short_value({"a": 10**5000}) == "<dict too large to show>"

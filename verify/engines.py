@@ -169,7 +169,7 @@ CURVE_COLUMNS = ("slope_q4_12", "curve_kind")
 def read_float_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     """Columns and meta of a float result; KitError naming the file and the field on bad input,
     checked here once so that the users (verify.result_diff) can index the columns freely."""
-    from ref.user_values import short_value
+    from ref.user_values import parse_json_text, short_value
     from golden.vectors import check_result_meta
 
     path = Path(path)
@@ -180,11 +180,7 @@ def read_float_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     # a damaged zip fails in zipfile, zlib or numpy's header parser, as any of these
     except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
         raise KitError(f"not a float result file ({exc})", file=path) from exc
-    try:
-        meta = json.loads(meta_text)
-    except json.JSONDecodeError as exc:
-        raise KitError(f"not a float result (meta is not JSON: {exc})", file=path, field="meta",
-                       value=short_value(meta_text)) from exc
+    meta = parse_json_text(meta_text, path, "metadata ", field="meta")
     if not isinstance(meta, dict):
         raise KitError("not a float result (meta must be a JSON object)", file=path, field="meta",
                        value=short_value(meta))

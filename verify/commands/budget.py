@@ -66,7 +66,6 @@ def check_dask(address: str) -> None:
 
 def _run(args: argparse.Namespace) -> int:
     import time
-    from pathlib import Path
 
     workers = _int_arg(args.workers, "--workers", 1, 256)
     seeds_n = _int_arg(args.seeds, "--seeds", 2, 50) if args.seeds is not None else (3 if args.quick else 5)

@@ -178,8 +178,8 @@ def write_experiment(out: str | Path, quick: bool = False, fmt: str = "csv", fig
     from ref.atomic import check_out_dir
 
     check_out_dir(out)  # before the experiment, not after it
-    if seed is not None and seed < 0:
-        raise KitError("seed must be >= 0", field="--seed", value=seed)
+    if seed is not None and not 0 <= seed <= 2**32 - 1:  # a schedule file's own seed range (ref.schedule)
+        raise KitError("seed must lie in 0..4294967295", field="--seed", value=seed)
     exp = run(quick, seed)
     out = Path(out)
     with atomic_dir(out) as stage:

@@ -51,8 +51,8 @@ def _run(args: argparse.Namespace) -> int:
 
     sch = staircase_schedule() if args.experiment else load_schedule(args.config)
     if args.seed is not None:
-        if args.seed < 0:
-            raise KitError("seed must be >= 0", field="--seed", value=args.seed)
+        if not 0 <= args.seed <= 2**32 - 1:  # a schedule file's own seed range (ref.schedule)
+            raise KitError("seed must lie in 0..4294967295", field="--seed", value=args.seed)
         sch = replace(sch, seed=args.seed)
     res = run_schedule(sch)
     rec = res.recording()
