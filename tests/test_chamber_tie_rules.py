@@ -39,7 +39,7 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
     """Each logged candidate's ``significant`` is the naming tests (``engine.passes_naming_tests``) at the
     first step's thresholds of thresholds/chamber.json: a recalibration that moves them leaves no committed row
     holding a decision the engine no longer makes (session 20 re-ran the seven that did, session 22 the four the
-    raw-evidence route changed)."""
+    raw-evidence route changed, session 23 the three its BIC-free form changed)."""
     from verify.benchmarks.chamber_replicate import SAMPLE_LOGS
     from verify.benchmarks.diagnose_chamber import read_log
     from verify.diagnose.engine import load_threshold, passes_naming_tests
@@ -52,7 +52,7 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
     assert SAMPLE_LOGS["chamber"] == tr.COMMITTED
     rows = [r for p in SAMPLE_LOGS.values() for r in read_log(p)]
     assert len(rows) == 85 + 35 + 20 + 35 + 35  # the benchmark and the four replicates, no-effect cases included
-    near = raw_named = 0
+    near = raw_named = raw_named_without_bic = 0
     for r in rows:
         for x in r["ranking"]:
             ok = passes_naming_tests(x["heldout_improvement_pct"], x["heldout_improvement_raw_pct"], x["delta_bic"],
@@ -60,9 +60,11 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
                                      x.get("heldout_improvement_raw_se_pct", 0.0), alone, raw)
             assert ok == x["significant"], (r["effect"], r["seed"], x["key"])
             raw_named += bool(x.get("named_on_raw_evidence"))
+            raw_named_without_bic += bool(x.get("named_on_raw_evidence")) and x["delta_bic"] > 0
             near += 5.0 < x["heldout_improvement_pct"] <= gated and x["delta_bic"] < 0
     assert near >= 5  # rows the threshold's move decides are among them, so the check can tell the two apart
-    assert raw_named >= 3  # and rows only the raw evidence lets through (802, 41200, 51200, 51301 re-run for it)
+    assert raw_named >= 6  # and rows only the raw evidence lets through (802, 41200, 51200, 51301 re-run for it)
+    assert raw_named_without_bic >= 3  # some of them whatever the BIC (701, 6100, 1504 re-run in session 23)
 
 
 def test_pick_among_tied_engine_rule_bic_decisive_then_effects_order_lowest_bic_and_support():

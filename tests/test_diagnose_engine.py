@@ -335,8 +335,8 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
     import json
 
     from verify.diagnose.null_runs import would_pass_other_tests
-    from verify.diagnose.engine import (BIC_DECISIVE, RAW_EVIDENCE_Z, THRESHOLD_DIR, naming_route,
-                                        passes_naming_tests, passes_raw_evidence)
+    from verify.diagnose.engine import (RAW_EVIDENCE_Z, THRESHOLD_DIR, naming_route, passes_naming_tests,
+                                        passes_raw_evidence)
 
     ok = dict(improvement=0.2, improvement_raw=0.01, delta_bic=-5.0, threshold=0.05)
     assert passes_naming_tests(**ok)
@@ -356,17 +356,18 @@ def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibra
     assert not passes_naming_tests(**dict(unsupported, improvement_raw=-0.02), verdict="supported",
                                    threshold_alone=0.15)  # support does not waive the raw test there
     assert not passes_naming_tests(**unsupported, verdict="contradicted", threshold_alone=0.15)
-    # the raw evidence: below both thresholds, a raw lower bound above its own and a decisive BIC name it
-    strong = dict(improvement=0.03, improvement_raw=0.50, delta_bic=-BIC_DECISIVE, threshold=0.05, raw_se=0.10)
+    # the raw evidence: below both thresholds, a raw lower bound above its own names it, whatever the BIC
+    strong = dict(improvement=0.03, improvement_raw=0.50, delta_bic=+6.0, threshold=0.05, raw_se=0.10)
     low = 0.50 - RAW_EVIDENCE_Z * 0.10  # 0.304
     assert not passes_naming_tests(**strong) and not passes_naming_tests(**strong, threshold_alone=0.04)
     assert passes_naming_tests(**strong, threshold_raw_evidence=low - 0.01)
     assert naming_route(**strong, threshold_raw_evidence=low - 0.01) == "raw_evidence"
     assert not passes_naming_tests(**strong, threshold_raw_evidence=low + 0.01)
-    for field, bad in (("improvement", 0.0), ("delta_bic", -BIC_DECISIVE + 0.1)):
-        assert not passes_naming_tests(**dict(strong, **{field: bad}), threshold_raw_evidence=0.05), field
+    for bic in (-30.0, 0.0, +30.0):  # the BIC is not asked
+        assert naming_route(**dict(strong, delta_bic=bic), threshold_raw_evidence=0.05) == "raw_evidence", bic
+    assert not passes_naming_tests(**dict(strong, improvement=0.0), threshold_raw_evidence=0.05)
     assert not passes_naming_tests(**strong, verdict="contradicted", threshold_raw_evidence=0.05)
-    assert passes_raw_evidence(0.03, 0.5, -20.0, 0.49) and not passes_raw_evidence(0.03, 0.5, -20.0, 0.5)  # se 0
+    assert passes_raw_evidence(0.03, 0.5, 0.49) and not passes_raw_evidence(0.03, 0.5, 0.5)  # se 0
     # a candidate the gated test names is marked gated whatever the other two say
     assert naming_route(**ok, threshold_alone=0.1, threshold_raw_evidence=-1.0) == "gated"
     assert naming_route(**unsupported, threshold_alone=0.15, threshold_raw_evidence=-1.0) == "alone"
@@ -445,7 +446,7 @@ def test_a_family_the_bic_does_not_support_is_named_on_a_large_enough_held_out_i
     assert d.effect == "series_resistance" and row["delta_bic"] < 0 and "named_on_heldout_alone" not in row
 
 
-def test_a_family_below_both_thresholds_is_named_on_decisive_raw_evidence_at_the_first_step_only():
+def test_a_family_below_both_thresholds_is_named_on_its_raw_evidence_at_the_first_step_only():
     """Engine wiring of passes_raw_evidence: with the gated and held-out-alone tests shut, a planted series
     resistance is named only through the raw-evidence threshold, marked so in its row and on the page; with that
     threshold above the raw improvement's lower bound, or absent, the answer is none; a later step never has it."""
@@ -459,7 +460,7 @@ def test_a_family_below_both_thresholds_is_named_on_decisive_raw_evidence_at_the
     row = next(r for r in d.ranking if r.get("key") == "series_resistance")
     assert d.effect == "series_resistance" and row["named_on_raw_evidence"] and "named_on_heldout_alone" not in row
     low_pct = row["heldout_improvement_raw_pct"] - RAW_EVIDENCE_Z * row["heldout_improvement_raw_se_pct"]
-    assert low_pct > 5.0 and row["delta_bic"] <= -10.0
+    assert low_pct > 5.0
     page = fragment(d, "")
     assert "named on the raw evidence" in page and "95 % lower bound is above 5.0 %" in page
     for raw in (low_pct / 100 + 0.01, None):
@@ -494,7 +495,7 @@ def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_thr
     row = null_row(7, SimpleNamespace(ranking=ranking), 4)
     assert row == {"seed": 7, "best_family": "a", "best_improvement": 0.30, "best_gated_family": "c",
                    "best_gated_improvement": 0.06, "best_alone_family": "a", "best_alone_improvement": 0.30,
-                   "best_raw_evidence_family": None, "best_raw_evidence_lower_bound": None}  # no BIC of -10
+                   "best_raw_evidence_family": "a", "best_raw_evidence_lower_bound": pytest.approx(0.0002)}
     none_pass = null_row(8, SimpleNamespace(ranking=ranking[:2]), 2)
     assert none_pass["best_gated_family"] is None and none_pass["best_gated_improvement"] == 0.0
     assert gated_threshold([row, none_pass], floor=0.02, margin=1.5) == pytest.approx(0.09)
@@ -504,17 +505,19 @@ def test_a_calibration_sets_its_threshold_on_what_the_other_naming_tests_let_thr
     assert no_bic["best_alone_family"] is None and no_bic["best_alone_improvement"] == 0.0
     assert alone_threshold([row, none_pass], floor=0.02, margin=1.5) == pytest.approx(0.45)
     assert alone_threshold([no_bic], floor=0.02, margin=1.5) == 0.02
-    # the raw evidence: the largest raw lower bound of a candidate with a decisive BIC and a positive improvement
+    # the raw evidence: the largest raw lower bound of a candidate with a positive improvement, whatever its BIC
     raw = null_row(10, SimpleNamespace(ranking=[_null_ranking_row("f", 2.0, 12.0, -30.0, se_pct=1.0),
-                                                _null_ranking_row("g", 1.0, 20.0, -12.0, se_pct=2.0),
+                                                _null_ranking_row("g", 1.0, 20.0, +6.0, se_pct=2.0),
                                                 _null_ranking_row("h", -1.0, 40.0, -90.0),  # improvement <= 0
-                                                _null_ranking_row("i", 3.0, 50.0, -9.0),  # BIC not decisive
                                                 _null_ranking_row("j", 5.0, 60.0, -40.0, verdict="contradicted")]),
-                   5)
+                   4)
     assert raw["best_raw_evidence_family"] == "g"
     assert raw["best_raw_evidence_lower_bound"] == pytest.approx((20.0 - 1.96 * 2.0) / 100)
     assert raw_evidence_threshold([raw, row], floor=0.05, margin=1.5) == pytest.approx(1.5 * 0.1608)
-    assert raw_evidence_threshold([row], floor=0.05, margin=1.5) == 0.05
+    assert raw_evidence_threshold([row], floor=0.05, margin=1.5) == 0.05  # a's +0.02 % is under the floor
+    no_raw = null_row(11, SimpleNamespace(ranking=[_null_ranking_row("k", -0.5, 30.0, -50.0), ranking[3]]), 2)
+    assert no_raw["best_raw_evidence_family"] is None and no_raw["best_raw_evidence_lower_bound"] is None
+    assert raw_evidence_threshold([no_raw], floor=0.05, margin=1.5) == 0.05
     with pytest.raises(ValueError, match="first seed 3"):
         raw_evidence_threshold([{"seed": 3}], floor=0.05, margin=1.5)
 
@@ -750,10 +753,11 @@ def test_the_raw_evidence_threshold_is_calibrated_on_the_committed_null_runs_ran
     write_log(rankings)
     assert cc.main(["--raw-evidence", str(log)]) == 0
     j = json.loads((tmp_path / "chamber.json").read_text())
-    assert j["null_runs"][0]["best_raw_evidence_family"] == "b" and j["null_runs"][1]["best_raw_evidence_family"] is None
+    assert j["null_runs"][0]["best_raw_evidence_family"] == "b" and j["null_runs"][1]["best_raw_evidence_family"] == "c"
     assert j["null_runs"][0]["best_raw_evidence_lower_bound"] == pytest.approx((30.0 - 1.96 * 5.0) / 100)
+    assert j["null_runs"][1]["best_raw_evidence_lower_bound"] == pytest.approx((0.5 - 1.96 * 0.5) / 100)
     assert j["raw_evidence_lower_bound"] == pytest.approx(1.25 * 0.202)
-    assert "+20.20 % (b, seed 5000; 1 of 2 records had such a family)" in capsys.readouterr().out
+    assert "+20.20 % (b, seed 5000; 2 of 2 records had such a family)" in capsys.readouterr().out
     assert {k: v for k, v in j.items() if k not in ("null_runs", "raw_evidence_lower_bound", "how_raw_evidence")} \
         == {k: v for k, v in old.items() if k != "null_runs"}
     for rows, field in (({5000: rankings[5000]}, "seed"),

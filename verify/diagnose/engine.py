@@ -380,7 +380,7 @@ class Engine:
         """A comparison's ``significant`` (the naming tests at its step's thresholds, its side evidence's verdict
         included: ``naming_route``), and which test named it where that is not the gated one:
         ``named_on_heldout_alone`` (``passes_alone``: the BIC does not support it) or ``named_on_raw_evidence``
-        (``passes_raw_evidence``: only the raw held-out error and a decisive BIC do)."""
+        (``passes_raw_evidence``: only the raw held-out error does)."""
         cmp.pop("named_on_heldout_alone", None)
         cmp.pop("named_on_raw_evidence", None)
         gated, alone = self.thresholds_at(cmp["step"])
@@ -690,8 +690,8 @@ def passes_naming_tests(improvement: float, improvement_raw: float, delta_bic: f
     worse (``passes_raw_test``); the nominal's independent evidence (``verdict``), where there is any, vetoes a
     ``contradicted`` hypothesis and stands in for the raw test when it ``supported`` it. Or, without the BIC,
     a held-out improvement above ``threshold_alone`` and a raw held-out error that is not worse (``passes_alone``).
-    Or, below both thresholds, a raw held-out improvement whose lower bound is above ``threshold_raw_evidence``
-    with a decisively lower BIC (``passes_raw_evidence``).
+    Or a raw held-out improvement whose lower bound is above ``threshold_raw_evidence``, with a positive
+    held-out improvement (``passes_raw_evidence``).
     ``improvement`` and the thresholds in the same unit, as ``improvement_raw`` and ``raw_se``.
     """
     return naming_route(improvement, improvement_raw, delta_bic, threshold, verdict, raw_se, threshold_alone,
@@ -711,7 +711,7 @@ def naming_route(improvement: float, improvement_raw: float, delta_bic: float, t
         return "gated"
     if passes_alone(improvement, improvement_raw, threshold_alone, raw_se):
         return "alone"
-    if passes_raw_evidence(improvement, improvement_raw, delta_bic, threshold_raw_evidence, raw_se):
+    if passes_raw_evidence(improvement, improvement_raw, threshold_raw_evidence, raw_se):
         return "raw_evidence"
     return None
 
@@ -721,23 +721,26 @@ def raw_lower_bound(improvement_raw: float, raw_se: float) -> float:
     return improvement_raw - RAW_EVIDENCE_Z * raw_se
 
 
-def passes_raw_evidence(improvement: float, improvement_raw: float, delta_bic: float,
-                        threshold_raw_evidence: float, raw_se: float = 0.0) -> bool:
+def passes_raw_evidence(improvement: float, improvement_raw: float, threshold_raw_evidence: float,
+                        raw_se: float = 0.0) -> bool:
     """The raw-evidence route: a raw held-out improvement whose lower bound (``raw_lower_bound``) is above
-    ``threshold_raw_evidence``, a BIC lower by at least ``BIC_DECISIVE``, and a positive profiled improvement.
+    ``threshold_raw_evidence``, and a positive profiled improvement.
 
     CHOICE (session 22): the profiled threshold asks what no recalibration the training allows could explain;
     an effect whose held-out footprint lies mostly along such a recalibration fails it however strongly the
-    raw held-out error and the training speak for it (valve_hysteresis 41200: profiled 7.5 %, raw
-    +59.6 +- 13.2 %, BIC -347; supply_droop 51301: profiled 3.3 %, raw +57.6 +- 2.3 %, BIC -1497). No
-    recalibration of the nominal buys such a fall of the raw held-out error on records without an effect: the
-    threshold is calibrated on their whole first-step rankings (``null_runs.raw_evidence_threshold``), like
-    the other two. The profiled improvement must still be positive, so some of the structure is the effect's
-    own, and side evidence that contradicts still vetoes (``naming_route``). A standard error of 0 (none
-    known) makes the bound the improvement itself. The route was found by reading those two misses (session
-    21); a fourth replicate, drawn after it and run on the engine before it, judges it (docs/synth.md)."""
-    return bool(raw_lower_bound(improvement_raw, raw_se) > threshold_raw_evidence
-                and delta_bic <= -BIC_DECISIVE and improvement > 0.0)
+    raw held-out error speaks for it (valve_hysteresis 41200: profiled 7.5 %, raw +59.6 +- 13.2 %; supply_droop
+    51301: profiled 3.3 %, raw +57.6 +- 2.3 %). No recalibration of the nominal buys such a fall of the raw
+    held-out error on records without an effect: the threshold is calibrated on their whole first-step rankings
+    (``null_runs.raw_evidence_threshold``), like the other two. The profiled improvement must still be positive,
+    so some of the structure is the effect's own, and side evidence that contradicts still vetoes
+    (``naming_route``). A standard error of 0 (none known) makes the bound the improvement itself.
+    CHOICE (session 23): no BIC. Session 22 also asked for a BIC lower by ``BIC_DECISIVE``; that refused the
+    polytropic index of benchmark gas_polytropic 701 (raw +28.1 +- 3.9 %, BIC +5.8), where the training beats,
+    at one deflection, cannot split the index from the air volume and the held-out beats, at others, can: the
+    held-out beats are the issue's test, as for ``passes_alone``. Without the BIC the largest lower bound on the
+    46 no-effect records is +0.58 %, so the threshold stays at its 5 % floor. The route was found by reading
+    misses (41200 and 51301 in session 21, 701 in session 23); the replicates judge it (docs/synth.md)."""
+    return bool(raw_lower_bound(improvement_raw, raw_se) > threshold_raw_evidence and improvement > 0.0)
 
 
 def passes_alone(improvement: float, improvement_raw: float, threshold_alone: float, raw_se: float = 0.0) -> bool:

@@ -18,8 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from verify.diagnose.base import Diagnosis
-from verify.diagnose.engine import (BIC_DECISIVE, passes_naming_tests, passes_raw_evidence, passes_raw_test,
-                                    raw_lower_bound)
+from verify.diagnose.engine import passes_naming_tests, passes_raw_evidence, passes_raw_test, raw_lower_bound
 
 
 def would_pass_other_tests(row: dict) -> bool:
@@ -39,11 +38,11 @@ def would_pass_alone(row: dict) -> bool:
 
 def would_pass_raw_evidence(row: dict) -> bool:
     """A ranking row's candidate passes what stands beside the raw-evidence threshold
-    (``engine.passes_raw_evidence`` with no threshold): a BIC lower by at least ``BIC_DECISIVE``, a positive
-    profiled improvement, and no contradicting side evidence."""
+    (``engine.passes_raw_evidence`` with no threshold): a positive profiled improvement and no contradicting
+    side evidence."""
     return ((row.get("side_evidence") or {}).get("verdict") != "contradicted"
-            and passes_raw_evidence(row["heldout_improvement_pct"], row["heldout_improvement_raw_pct"],
-                                    row["delta_bic"], -np.inf, row.get("heldout_improvement_raw_se_pct", 0.0)))
+            and passes_raw_evidence(row["heldout_improvement_pct"], row["heldout_improvement_raw_pct"], -np.inf,
+                                    row.get("heldout_improvement_raw_se_pct", 0.0)))
 
 
 def null_row(seed: int, d: Diagnosis, n_candidates: int) -> dict:
@@ -129,7 +128,7 @@ def raw_evidence_summary(rows: Sequence[dict], floor: float, margin: float) -> s
             f"{top['seed']}; {len(kept)} of {len(rows)} records had such a family)" if top else
             f"none (no family of the {len(rows)} records had one)")
     return (f"Raw evidence (first step only): the largest lower bound of the raw held-out improvement of a family "
-            f"with a BIC lower by at least {BIC_DECISIVE:g} and a positive held-out improvement was {best}; "
+            f"with a positive held-out improvement, whatever its BIC, was {best}; "
             f"raw-evidence threshold = max({floor:.0%}, {margin:g} x that) = "
             f"{100 * raw_evidence_threshold(rows, floor, margin):.2f} %.")
 

@@ -14,7 +14,6 @@ import io
 import numpy as np
 
 from verify.diagnose.base import Diagnosis, augmentation_classes
-from verify.diagnose.engine import BIC_DECISIVE
 
 
 def evidence_figure(diag: Diagnosis, channel: str | None = None):
@@ -161,8 +160,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
                     "and a raw held-out error not worse" if thr.get("heldout_improvement_alone") is not None
                     and np.isfinite(thr["heldout_improvement_alone"]) else "")
                  + (f"; or, at the first step, a raw held-out improvement whose 95 % lower bound is above "
-                    f"{_pct(thr['raw_evidence_lower_bound'])}, a BIC lower by at least {BIC_DECISIVE:g} and a positive "
-                    "held-out improvement" if thr.get("raw_evidence_lower_bound") is not None
+                    f"{_pct(thr['raw_evidence_lower_bound'])} and a positive held-out improvement, whatever the BIC" if thr.get("raw_evidence_lower_bound") is not None
                     and np.isfinite(thr["raw_evidence_lower_bound"]) else "")
                  + f". {html.escape(thr.get('how', ''))}"
                  + (f" {html.escape(thr['how_raw_evidence'])}" if thr.get("how_raw_evidence") else "") + "</p>")
