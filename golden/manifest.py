@@ -185,6 +185,13 @@ def _check_structure(man: dict, path: Path) -> None:
             if not isinstance(v, typ) or isinstance(v, bool):
                 raise KitError(f"must be {'an integer' if typ is int else 'a string'}", file=path,
                                field=f"sets[{i}].{key}", value=short_value(v))
+            if typ is int and not 0 <= v <= 2**63 - 1:  # a count of ticks or bytes
+                raise KitError("must be a count (0 or more)", file=path, field=f"sets[{i}].{key}",
+                               value=short_value(v))
+        first = next(j for j, other in enumerate(man["sets"]) if other.get("name") == e["name"])
+        if first != i:  # check and verify would run the set twice, capture write it twice
+            raise KitError(f"set named twice (also sets[{first}])", file=path, field=f"sets[{i}].name",
+                           value=e["name"])
         for key in ("stimulus", "vectors"):
             # a file name beside the manifest: a path could point outside the vector folder
             if e[key] in ("", ".", "..") or Path(e[key]).name != e[key]:

@@ -123,8 +123,15 @@ def atomic_dir(target: str | Path) -> Iterator[Path]:
         yield staging
         files = sorted(item.relative_to(staging) for item in staging.rglob("*") if item.is_file())
         _check_places(target, files)
+        existed = target.exists()
         target.mkdir(parents=True, exist_ok=True)
-        _swap_in(staging, target, files)
+        try:
+            _swap_in(staging, target, files)
+        except KitError:
+            if not existed:  # a folder the failed run made is not left behind
+                with contextlib.suppress(OSError):
+                    target.rmdir()
+            raise
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 
@@ -146,9 +153,11 @@ def _swap_in(staging: Path, target: Path, files: list[Path]) -> None:
     a move fails."""
     backup = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
     moved: list[Path] = []
+    made: list[Path] = []  # folders the new set brought, taken away again on an undo
     try:
         for rel in files:
             dest = target / rel
+            made += [p for p in (dest.parent, *dest.parent.parents) if target in p.parents and not p.exists()]
             dest.parent.mkdir(parents=True, exist_ok=True)
             if dest.exists():
                 (backup / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -162,6 +171,9 @@ def _swap_in(staging: Path, target: Path, files: list[Path]) -> None:
                 dest.unlink()
             if (backup / rel).exists():
                 os.replace(backup / rel, dest)
+        for folder in sorted(made, key=lambda p: -len(p.parts)):  # deepest first; only if left empty
+            with contextlib.suppress(OSError):
+                folder.rmdir()
         raise KitError(f"cannot write: {exc.strerror}; the folder is as it was", file=target,
                        field="--out") from exc
     finally:

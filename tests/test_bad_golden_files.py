@@ -115,10 +115,12 @@ def _bad_npz(kind: str, tmp_path: Path, good: Path) -> tuple[Path, str]:
         return _npz(p, good, dac=dac), "'dac', value nan"
     if kind == "short_integ":
         return _npz(p, good, integ=np.zeros(3)), "'integ', value 3"
+    if kind == "short_dac":  # the first column short: it is named, not the next one
+        return _npz(p, good, dac=np.zeros(3)), "'dac', value 3"
     raise AssertionError(kind)
 
 
-NPZ_KINDS = ["junk", "truncated", "meta_list", "meta_sha", "no_curve_kind", "text_dac", "nan_dac", "short_integ"]
+NPZ_KINDS = ["junk", "truncated", "meta_list", "meta_sha", "no_curve_kind", "text_dac", "nan_dac", "short_integ", "short_dac"]
 
 
 @pytest.mark.parametrize("kind", NPZ_KINDS)
@@ -160,6 +162,8 @@ MANIFEST_CASES = {
     "vectors_path": (lambda m: m["sets"][0].update(vectors="../x.vec"), ("'sets[0].vectors'", "'../x.vec'")),
     "generated_hash_int": (lambda m: m["generated"].update({"golden/firmware/src/ck_tables.c": 7}),
                            ("'generated.golden/firmware/src/ck_tables.c'", "value 7")),
+    "ticks_negative": (lambda m: m["sets"][0].update(ticks=-5), ("'sets[0].ticks'", "value -5")),
+    "set_twice": (lambda m: m["sets"].append(dict(m["sets"][0])), ("'sets[", "twice")),
 }
 
 

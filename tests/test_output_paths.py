@@ -88,12 +88,18 @@ def test_a_move_that_fails_midway_puts_the_old_files_back(tmp_path, monkeypatch)
     monkeypatch.setattr(A.os, "replace", flaky)
     with pytest.raises(KitError, match="No space left on device; the folder is as it was"):
         with atomic_dir(out) as stage:
-            for name in ("a.txt", "b.txt", "new.txt"):
+            for name in ("a.txt", "a/deeper/x.txt", "b.txt", "new.txt"):
+                (stage / name).parent.mkdir(parents=True, exist_ok=True)
                 (stage / name).write_text(f"new {name}\n")
-    monkeypatch.setattr(A.os, "replace", real)
-    assert "a.txt" in calls  # a.txt had been swapped in before b.txt failed
-    assert _digest(out) == before
+    assert "a.txt" in calls and "x.txt" in calls  # both had been swapped in before b.txt failed
+    assert _digest(out) == before and not (out / "a").exists()  # the new subfolders went with them
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+    # a target the failed run had to make is not left behind either
+    with pytest.raises(KitError, match="the folder is as it was"):
+        with atomic_dir(tmp_path / "fresh" / "res") as stage:
+            (stage / "b.txt").write_text("new b\n")
+    monkeypatch.setattr(A.os, "replace", real)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fresh", "res"] and not (tmp_path / "fresh" / "res").exists()
 
 
 def test_atomic_path_names_the_output_not_its_temporary_file(tmp_path):

@@ -191,17 +191,21 @@ def read_float_result(path: str | Path) -> tuple[dict[str, np.ndarray], dict]:
     missing = [c for c in (*FLOAT_COLUMNS, *CURVE_COLUMNS) if c not in cols]
     if missing:
         raise KitError("not a float result (missing columns)", file=path, field=",".join(missing))
-    n = None
-    for name in (*FLOAT_COLUMNS, *CURVE_COLUMNS):
+    names = (*FLOAT_COLUMNS, *CURVE_COLUMNS)
+    for name in names:
         a = cols[name]
         # a non-.npy member loads as bytes; text or bool would fail (or compare wrongly) in the diff
         if not isinstance(a, np.ndarray) or a.dtype.kind not in "iuf" or a.ndim != 1:
             raise KitError("not a float result (column must be a 1-D numeric array)", file=path, field=name,
                            value=short_value(a.dtype.str if isinstance(a, np.ndarray) else type(a).__name__))
-        if n is not None and len(a) != n:
-            raise KitError(f"not a float result ({len(a)} ticks, '{FLOAT_COLUMNS[0]}' has {n})", file=path,
-                           field=name, value=len(a))
-        n = len(a)
+    lengths = [len(cols[name]) for name in names]
+    n = max(set(lengths), key=lengths.count)  # the length most columns share: the odd one out is named
+    for name, length in zip(names, lengths):
+        if length != n:
+            raise KitError(f"not a float result ({length} ticks where the other columns have {n})", file=path,
+                           field=name, value=length)
+    for name in names:
+        a = cols[name]
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:  # NaN compares false with every bound: the diff would pass it silently
             raise KitError(f"not a float result (non-finite value at tick {int(bad[0])})", file=path, field=name,
