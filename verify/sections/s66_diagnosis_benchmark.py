@@ -148,7 +148,9 @@ _HEADINGS = {"chamber_replicate": "Replicate on fresh seeds",
              "chamber_replicate3": "Third replicate on fresh seeds (seeds 50000+, drawn in session 20 on the "
                                    "thresholds of 46 no-effect records)",
              "chamber_replicate4": "Fourth replicate on fresh seeds (seeds 80000+, drawn in session 22 to judge "
-                                   "the raw-evidence route)"}
+                                   "the raw-evidence route)",
+             "chamber_replicate5": "Fifth replicate on fresh seeds (seeds 90000+, drawn in session 23 on the "
+                                   "raw-evidence route without its BIC condition)"}
 REPLICATES = tuple((stem, _HEADINGS[stem]) for stem in SAMPLE_LOGS if stem != "chamber")
 
 
