@@ -187,7 +187,7 @@ def test_a_negative_seed_is_refused(command, tmp_path, capsys):
     argv = [a.replace("{d}", str(tmp_path / "o")) for a in command] + ["--seed", "-1"]
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "field '--seed'" in err and "value -1" in err and "seed must be >= 0" in err
+    assert "field '--seed'" in err and "value -1" in err and "seed must lie in 0..4294967295" in err
     assert not (tmp_path / "o").exists()
 
 

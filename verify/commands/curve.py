@@ -171,15 +171,13 @@ def _sidecar(exp, which: str) -> dict:
 def write_experiment(out: str | Path, quick: bool = False, fmt: str = "csv", figures: bool = True,
                      seed: int | None = None) -> int:
     """Run the experiment and write DIR atomically; prints a summary. ``compliance simulate`` calls this."""
-    from ref.atomic import atomic_dir, write_json
-    from ref.errors import KitError
+    from ref.atomic import atomic_dir, check_out_dir, write_json
     from ref.recording import write_recording
-
-    from ref.atomic import check_out_dir
+    from verify.commands import check_seed
 
     check_out_dir(out)  # before the experiment, not after it
-    if seed is not None and not 0 <= seed <= 2**32 - 1:  # a schedule file's own seed range (ref.schedule)
-        raise KitError("seed must lie in 0..4294967295", field="--seed", value=seed)
+    if seed is not None:
+        check_seed(seed)
     exp = run(quick, seed)
     out = Path(out)
     with atomic_dir(out) as stage:

@@ -13,6 +13,7 @@ import argparse
 import sys
 
 from ref.errors import KitError
+from verify.commands import check_seed
 
 ORDER = 80
 
@@ -36,8 +37,7 @@ def _run(args: argparse.Namespace) -> int:
         raise KitError("port must be 0..65535", field="--port", value=args.port)
     if not 0.05 <= args.speed <= 20:
         raise KitError("speed must lie in 0.05..20", field="--speed", value=args.speed)
-    if args.seed < 0:
-        raise KitError("seed must be >= 0", field="--seed", value=args.seed)
+    check_seed(args.seed)
     from verify.panel.bench_sim import BenchSim
     from verify.panel.server import PanelServer
 

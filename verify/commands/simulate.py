@@ -44,16 +44,14 @@ def _run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from ref.atomic import atomic_dir
-    from ref.errors import KitError
     from ref.experiments import analyse_recording, run_schedule, staircase_schedule, summary_json
     from ref.recording import write_recording
     from ref.schedule import load_schedule
+    from verify.commands import check_seed
 
     sch = staircase_schedule() if args.experiment else load_schedule(args.config)
     if args.seed is not None:
-        if not 0 <= args.seed <= 2**32 - 1:  # a schedule file's own seed range (ref.schedule)
-            raise KitError("seed must lie in 0..4294967295", field="--seed", value=args.seed)
-        sch = replace(sch, seed=args.seed)
+        sch = replace(sch, seed=check_seed(args.seed))
     res = run_schedule(sch)
     rec = res.recording()
     analysis = analyse_recording(rec, sch.bench, sch.curve_kind_at)

@@ -29,10 +29,10 @@ def _run(args: argparse.Namespace) -> int:
     from verify.synth import check_effect, synthesize, synthesize_pair, write_synth
 
     from ref.atomic import check_out_dir
+    from verify.commands import check_seed
 
     check_out_dir(args.out)
-    if args.seed < 0:
-        raise KitError("seed must be >= 0", field="--seed", value=args.seed)
+    check_seed(args.seed)
     effects = list(args.effect)
     if len(effects) > 2:
         raise KitError("at most two effects are planted together", field="--effect", value=", ".join(effects))

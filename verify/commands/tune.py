@@ -33,12 +33,11 @@ def _run(args: argparse.Namespace) -> int:
     import json
 
     from ref.atomic import atomic_dir, check_out_dir
-    from ref.errors import KitError
     from verify import tuning, update_rate
+    from verify.commands import check_seed
 
     check_out_dir(args.out)  # before the search, not after it
-    if args.seed < 0:
-        raise KitError("seed must be >= 0", field="--seed", value=args.seed)
+    check_seed(args.seed)
 
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
