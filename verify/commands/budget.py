@@ -67,12 +67,12 @@ def check_dask(address: str) -> None:
 def _run(args: argparse.Namespace) -> int:
     import time
 
+    from ref.atomic import check_out_dir
+
     workers = _int_arg(args.workers, "--workers", 1, 256)
     seeds_n = _int_arg(args.seeds, "--seeds", 2, 50) if args.seeds is not None else (3 if args.quick else 5)
     if args.dask:
         check_dask(args.dask)
-    from ref.atomic import check_out_dir
-
     out = check_out_dir(args.out)  # before the budget's runs, not after them
     t0 = time.time()
     budget = compute_budget(quick=args.quick, seeds=list(range(seeds_n)), workers=workers, dask_address=args.dask)

@@ -30,12 +30,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from ref.atomic import check_out_dir
     from ref.errors import KitError
     from verify.diagnose.base import nominal_classes
     from verify.diagnose.engine import diagnose
     from verify.diagnose.fda import read_fda_csv, sniff_layout
-
-    from ref.atomic import check_out_dir
 
     rec_path = Path(args.recording)
     if not rec_path.exists():
