@@ -20,13 +20,16 @@ _UMASK = os.umask(0)
 os.umask(_UMASK)
 
 
-def _check_parents(target: Path, field: str) -> None:
-    """The folders above ``target`` exist or can be made: the nearest existing one is a folder a file can be
-    made in. Tried, not asked: permission bits do not bind root, and /proc or a read-only mount refuse anyway."""
+def _check_parents(target: Path, field: str, probe: bool = True) -> None:
+    """The folders above ``target`` exist or can be made: the nearest existing one is a folder (with ``probe``,
+    one a file can be made in: tried, not asked, since permission bits do not bind root, and /proc or a
+    read-only mount refuse anyway)."""
     for parent in target.parents:
         if parent.exists():
             if not parent.is_dir():
                 raise KitError("cannot write: a file is in the way of the output's folder", file=parent, field=field)
+            if not probe:
+                return
             try:
                 os.rmdir(tempfile.mkdtemp(prefix=".probe.", dir=parent))
             except OSError as exc:
@@ -57,19 +60,20 @@ def check_out_dir(target: str | Path, field: str = "--out") -> Path:
     return target
 
 
-def check_out_file(target: str | Path, field: str = "--out") -> Path:
-    """``target`` can become an output file: it is not a folder, and its folder exists or can be made."""
+def check_out_file(target: str | Path, field: str = "--out", probe: bool = True) -> Path:
+    """``target`` can become an output file: it is not a folder, and its folder exists or can be made (with
+    ``probe``, tried: ``_check_parents``)."""
     target = Path(target)
     if target.is_dir():
         raise KitError("is a folder, not a file", file=target, field=field)
-    _check_parents(target, field)
+    _check_parents(target, field, probe)
     return target
 
 
 @contextlib.contextmanager
 def atomic_path(target: str | Path, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success rename it over ``target``."""
-    target = check_out_file(target, field="output")
+    target = check_out_file(target, field="output", probe=False)  # the mkstemp below is the probe
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
