@@ -157,8 +157,22 @@ def load_manifest(vectors_dir: Path = VECTORS_DIR) -> dict:
 
 
 # Per-set keys that check, capture and `golden verify` (verify.model_check) index, and their JSON type.
-SET_KEYS = {"name": str, "stimulus": str, "vectors": str, "ticks": int, "stimulus_sha256": str,
-            "vectors_sha256": str, "records_sha256": str, "stimulus_bytes": int, "vectors_bytes": int}
+SET_KEYS = {"name": str, "family": str, "stimulus": str, "vectors": str, "ticks": int, "stimulus_sha256": str,
+            "vectors_sha256": str, "stimulus_stream_sha256": str, "records_sha256": str, "stimulus_bytes": int,
+            "vectors_bytes": int}
+# Top-level keys the report's firmware section reads, beside those load_manifest asks for first.
+TOP_KEYS = {"compiler_version": str, "total_ticks": int, "total_bytes": int}
+
+
+def _check_type(v, typ: type, path: Path, field: str) -> None:
+    """KitError unless ``v`` is a string, or an integer count (0 or more; not a bool), as ``typ`` says."""
+    from ref.user_values import short_value
+
+    if not isinstance(v, typ) or isinstance(v, bool):
+        raise KitError(f"must be {'an integer' if typ is int else 'a string'}", file=path, field=field,
+                       value=short_value(v))
+    if typ is int and not 0 <= v <= 2**63 - 1:  # a count of ticks or bytes
+        raise KitError("must be a count (0 or more)", file=path, field=field, value=short_value(v))
 
 
 def _check_structure(man: dict, path: Path) -> None:
@@ -166,6 +180,10 @@ def _check_structure(man: dict, path: Path) -> None:
     that check, capture and verify can index it without a TypeError or KeyError."""
     from ref.user_values import short_value
 
+    for key, typ in TOP_KEYS.items():
+        if key not in man:
+            raise KitError("missing key", file=path, field=key)
+        _check_type(man[key], typ, path, key)
     for k in ("firmware_sources", "generated"):  # repo path -> SHA-256
         m = man[k]
         if not isinstance(m, dict):
@@ -181,13 +199,11 @@ def _check_structure(man: dict, path: Path) -> None:
         for key, typ in SET_KEYS.items():
             if key not in e:
                 raise KitError("missing key", file=path, field=f"sets[{i}].{key}")
-            v = e[key]
-            if not isinstance(v, typ) or isinstance(v, bool):
-                raise KitError(f"must be {'an integer' if typ is int else 'a string'}", file=path,
-                               field=f"sets[{i}].{key}", value=short_value(v))
-            if typ is int and not 0 <= v <= 2**63 - 1:  # a count of ticks or bytes
-                raise KitError("must be a count (0 or more)", file=path, field=f"sets[{i}].{key}",
-                               value=short_value(v))
+            _check_type(e[key], typ, path, f"sets[{i}].{key}")
+        extra = sorted(set(e) - set(SET_KEYS))
+        if extra:  # a misspelt key would otherwise pass unread (capture writes exactly SET_KEYS)
+            raise KitError(f"unknown key (a set has {', '.join(SET_KEYS)})", file=path,
+                           field=f"sets[{i}].{extra[0]}", value=short_value(e[extra[0]]))
         first = next(j for j, other in enumerate(man["sets"]) if other.get("name") == e["name"])
         if first != i:  # check and verify would run the set twice, capture write it twice
             raise KitError(f"set named twice (also sets[{first}])", file=path, field=f"sets[{i}].name",

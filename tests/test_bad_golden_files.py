@@ -164,6 +164,11 @@ MANIFEST_CASES = {
                            ("'generated.golden/firmware/src/ck_tables.c'", "value 7")),
     "ticks_negative": (lambda m: m["sets"][0].update(ticks=-5), ("'sets[0].ticks'", "value -5")),
     "set_twice": (lambda m: m["sets"].append(dict(m["sets"][0])), ("'sets[", "twice")),
+    # a misspelt key would pass unread; the report reads family, total_ticks and compiler_version
+    "set_unknown_key": (lambda m: m["sets"][2].update(tick=5), ("'sets[2].tick'", "unknown key")),
+    "set_without_family": (lambda m: m["sets"][0].pop("family"), ("'sets[0].family'", "missing")),
+    "total_ticks_text": (lambda m: m.update(total_ticks="lots"), ("'total_ticks'", "'lots'")),
+    "no_compiler_version": (lambda m: m.pop("compiler_version"), ("'compiler_version'", "missing")),
 }
 
 
