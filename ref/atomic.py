@@ -74,14 +74,17 @@ def check_out_file(target: str | Path, field: str = "--out", probe: bool = True)
 def atomic_path(target: str | Path, suffix: str = "") -> Iterator[Path]:
     """Yield a temporary path beside ``target``; on success rename it over ``target``."""
     target = check_out_file(target, field="output", probe=False)  # the mkstemp below is the probe
+    made: list[Path] = []
     try:
-        target.parent.mkdir(parents=True, exist_ok=True)
+        made = _make_parents(target.parent)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or ".tmp", dir=target.parent)
     except OSError as exc:  # named by the output, not by its temporary file
+        _remove_empty(made)
         raise KitError(f"cannot write: {exc.strerror}", file=target, field="output") from exc
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; an output gets the usual mode
+    done = False
     try:
         yield tmp_path
         with open(tmp_path, "rb") as fh:
@@ -90,9 +93,26 @@ def atomic_path(target: str | Path, suffix: str = "") -> Iterator[Path]:
             os.replace(tmp_path, target)
         except OSError as exc:
             raise KitError(f"cannot write: {exc.strerror}", file=target, field="output") from exc
+        done = True
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+        if not done:  # a failed write leaves no folder it made
+            _remove_empty(made)
+
+
+def _make_parents(folder: Path) -> list[Path]:
+    """``folder.mkdir(parents=True, exist_ok=True)``, returning the folders it made, deepest first."""
+    made = [p for p in (folder, *folder.parents) if not p.exists()]
+    folder.mkdir(parents=True, exist_ok=True)
+    return made
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Take away each of ``folders`` (deepest first) that is empty; a folder something else filled stays."""
+    for folder in sorted(folders, key=lambda p: -len(p.parts)):
+        with contextlib.suppress(OSError):
+            folder.rmdir()
 
 
 def write_bytes(target: str | Path, data: bytes) -> None:
@@ -118,26 +138,27 @@ def atomic_dir(target: str | Path) -> Iterator[Path]:
     the new one.
     """
     target = check_out_dir(target)
+    made: list[Path] = []
     try:
-        target.parent.mkdir(parents=True, exist_ok=True)
+        made = _make_parents(target.parent)
         staging = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     except OSError as exc:
+        _remove_empty(made)
         raise KitError(f"cannot write: {exc.strerror}", file=target, field="--out") from exc
+    done = False
     try:
         yield staging
         files = sorted(item.relative_to(staging) for item in staging.rglob("*") if item.is_file())
         _check_places(target, files)
-        existed = target.exists()
+        if not target.exists():
+            made.append(target)
         target.mkdir(parents=True, exist_ok=True)
-        try:
-            _swap_in(staging, target, files)
-        except KitError:
-            if not existed:  # a folder the failed run made is not left behind
-                with contextlib.suppress(OSError):
-                    target.rmdir()
-            raise
+        _swap_in(staging, target, files)
+        done = True
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+        if not done:  # a failed run leaves no folder it made: not the output folder, nor a parent of it
+            _remove_empty(made)
 
 
 def _check_places(target: Path, files: list[Path]) -> None:

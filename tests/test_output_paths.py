@@ -94,12 +94,40 @@ def test_a_move_that_fails_midway_puts_the_old_files_back(tmp_path, monkeypatch)
     assert "a.txt" in calls and "x.txt" in calls  # both had been swapped in before b.txt failed
     assert _digest(out) == before and not (out / "a").exists()  # the new subfolders went with them
     assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
-    # a target the failed run had to make is not left behind either
+    # a target the failed run had to make is not left behind either, nor the parent made for it
     with pytest.raises(KitError, match="the folder is as it was"):
         with atomic_dir(tmp_path / "fresh" / "res") as stage:
             (stage / "b.txt").write_text("new b\n")
     monkeypatch.setattr(A.os, "replace", real)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["fresh", "res"] and not (tmp_path / "fresh" / "res").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["res"]
+
+
+@pytest.mark.parametrize("kind", ["dir", "file"])
+def test_a_run_that_fails_leaves_no_folder_it_made_and_one_that_succeeds_keeps_them(tmp_path, kind):
+    """--out a/b/res where a does not exist: a run that raises takes a and a/b away again; a folder that was
+    there before, or that something else filled meanwhile, stays."""
+    (tmp_path / "kept").mkdir()
+    target = tmp_path / "kept" / "a" / "b" / ("res" if kind == "dir" else "res.json")
+    opener = atomic_dir if kind == "dir" else atomic_path
+    with pytest.raises(RuntimeError, match="the run failed"):
+        with opener(target) as stage:
+            if kind == "dir":
+                (stage / "x.txt").write_text("half\n")
+            raise RuntimeError("the run failed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept"] and not any((tmp_path / "kept").iterdir())
+    # a folder another writer filled meanwhile is not removed
+    with pytest.raises(RuntimeError):
+        with opener(target):
+            (tmp_path / "kept" / "a" / "theirs.txt").write_text("theirs\n")
+            raise RuntimeError("the run failed")
+    assert (tmp_path / "kept" / "a" / "theirs.txt").read_text() == "theirs\n"
+    assert not (tmp_path / "kept" / "a" / "b").exists()
+    with opener(target) as stage:
+        if kind == "dir":
+            (stage / "x.txt").write_text("whole\n")
+        else:
+            stage.write_text("whole\n")
+    assert (target / "x.txt" if kind == "dir" else target).read_text() == "whole\n"
 
 
 def test_atomic_path_names_the_output_not_its_temporary_file(tmp_path):
