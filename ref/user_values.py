@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -62,7 +63,27 @@ def parse_json_text(text: str, file: str | Path, what: str = "", field: str | No
         raise KitError(f"not JSON (line {exc.lineno}, column {exc.colno}: {exc.msg})", file=file,
                        field=field) from None
     except ValueError:  # the only other ValueError json.loads raises: the int-conversion limit
+        where, key = _long_integer_at(text)
         raise KitError(f"not valid JSON: number out of range (an integer of more than "
-                       f"{sys.get_int_max_str_digits()} digits)", file=file, field=field) from None
+                       f"{sys.get_int_max_str_digits()} digits{where})", file=file,
+                       field=field if field is not None else key) from None
     except RecursionError:
         raise KitError("JSON nested too deeply", file=file, field=field) from None
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+_KEY_BEFORE = re.compile(r'"((?:[^"\\]|\\.)*)"\s*:\s*$')
+
+
+def _long_integer_at(text: str) -> tuple[str, str | None]:
+    """Where the first integer json.loads cannot convert stands (", line L, column C") and the key it is the
+    value of, if it is one (a value in a list has none): the field an error can name without a parse."""
+    # an integer, not a float's digits (json converts those without the limit)
+    blank = _STRING.sub(lambda s: '"' + " " * (len(s.group()) - 2) + '"', text)  # digits inside text are no number
+    m = re.search(r"(?<![\d.])-?\d{%d,}(?![\d.eE])" % (sys.get_int_max_str_digits() + 1), blank)
+    if m is None:
+        return "", None
+    line = text.count("\n", 0, m.start()) + 1
+    col = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1
+    key = _KEY_BEFORE.search(text, max(0, m.start() - 400), m.start())
+    return f", line {line}, column {col}", (key.group(1) if key else None)

@@ -81,6 +81,21 @@ def test_too_long_integer_in_sidecar(tmp_path, capsys):
     path = _csv(tmp_path, sidecar=f'{{"format": "compliance-recording/1", "sample_rate_hz": {TOO_LONG_TEXT}}}')
     err = _cli_error(["recording", "check", str(path)], capsys)
     assert "rec.json" in err and "not valid JSON" in err and "number out of range" in err
+    # the key it is the value of, and where it stands (the parser stops before it knows)
+    assert "'sample_rate_hz'" in err and "line 1, column 56" in err
+
+
+def test_too_long_integer_location_skips_strings_floats_and_lists(tmp_path):
+    from ref.user_values import parse_json_text
+
+    digits = "9" * 5000
+    text = f'{{"note": "{digits}x", "f": {digits}.5,\n "xs": [1, {TOO_LONG_TEXT}]}}'
+    with pytest.raises(KitError, match="line 2, column 12") as ei:  # the list's integer, not the others
+        parse_json_text(text, tmp_path / "a.json")
+    assert ei.value.field is None  # a value in a list has no key of its own
+    with pytest.raises(KitError) as ei:  # a caller's field (JSON inside a header) stays the one named
+        parse_json_text(f'{{"n": {TOO_LONG_TEXT}}}', tmp_path / "a.vec", field="meta")
+    assert ei.value.field == "meta"
 
 
 @pytest.mark.parametrize("suffix, text", [
