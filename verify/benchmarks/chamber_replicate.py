@@ -12,7 +12,8 @@ it) and prints ``diagnose_chamber.score`` with its 95 % intervals.
 [--seed0 30000]``; ``--seed0 40000`` (SECOND_SEED0) draws the second replicate
 (``data/benchmarks/chamber_replicate2.jsonl``), ``--seed0 50000`` (THIRD_SEED0) the third
 (``chamber_replicate3.jsonl``), ``--seed0 80000`` (FOURTH_SEED0) the fourth (``chamber_replicate4.jsonl``),
-``--seed0 90000`` (FIFTH_SEED0) the fifth (``chamber_replicate5.jsonl``).
+``--seed0 90000`` (FIFTH_SEED0) the fifth (``chamber_replicate5.jsonl``), ``--seed0 100000`` (SIXTH_SEED0) the
+sixth (``chamber_replicate6.jsonl``).
 
 Never: tune on it. Once committed (``data/benchmarks/chamber_replicate.jsonl``) it is a second benchmark of
 the engine it was run on, scored beside the first in the report, not a training set.
@@ -40,10 +41,12 @@ THIRD_SEED0 = 50000
 FOURTH_SEED0 = 80000
 # a fifth, drawn in session 23 after the raw-evidence route dropped its BIC condition: run whole on that engine
 FIFTH_SEED0 = 90000
+# a sixth, drawn in session 24 with no change to the engine since the fifth: more of the same estimate
+SIXTH_SEED0 = 100000
 # every committed one-effect sample, by its log's stem: the benchmark and the replicates in the order they were drawn
 SAMPLE_LOGS = {stem: ROOT / "data" / "benchmarks" / f"{stem}.jsonl"
                for stem in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3",
-                            "chamber_replicate4", "chamber_replicate5")}
+                            "chamber_replicate4", "chamber_replicate5", "chamber_replicate6")}
 
 
 def replicate_cases(per_family: int = 1, n_none: int = 5, seed0: int = REPLICATE_SEED0) -> list[tuple[str, int]]:
@@ -65,7 +68,7 @@ def seeds_in_use(seed0: int) -> set[int]:
     used = ({s for _, s in benchmark_cases(5, 10)} | set(range(CAL_SEED0, CAL_SEED0 + 100))
             | set(range(LATER_SEED0, LATER_SEED0 + 100))
             | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)})
-    for other in (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0):
+    for other in (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0, SIXTH_SEED0):
         if other != seed0:
             used |= {s for _, s in replicate_cases(2, 5, other)}
     return used
@@ -86,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=REPLICATE_SEED0,
                     help=f"the seed origin ({REPLICATE_SEED0}: the committed replicate; {SECOND_SEED0}: the second; "
-                         f"{THIRD_SEED0}: the third; {FOURTH_SEED0}: the fourth; {FIFTH_SEED0}: the fifth)")
+                         f"{THIRD_SEED0}: the third; {FOURTH_SEED0}: the fourth; {FIFTH_SEED0}: the fifth; {SIXTH_SEED0}: the sixth)")
     a = ap.parse_args(argv)
     for name, v, least in (("--per-family", a.per_family, 1), ("--none", a.none, 0), ("--workers", a.workers, 1)):
         if v < least:

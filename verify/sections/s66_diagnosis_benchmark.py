@@ -150,7 +150,9 @@ _HEADINGS = {"chamber_replicate": "Replicate on fresh seeds",
              "chamber_replicate4": "Fourth replicate on fresh seeds (seeds 80000+, drawn in session 22 to judge "
                                    "the raw-evidence route)",
              "chamber_replicate5": "Fifth replicate on fresh seeds (seeds 90000+, drawn in session 23 on the "
-                                   "raw-evidence route without its BIC condition)"}
+                                   "raw-evidence route without its BIC condition)",
+             "chamber_replicate6": "Sixth replicate on fresh seeds (seeds 100000+, drawn in session 24 on the "
+                                   "same engine as the fifth)"}
 REPLICATES = tuple((stem, _HEADINGS[stem]) for stem in SAMPLE_LOGS if stem != "chamber")
 
 
