@@ -326,6 +326,37 @@ def test_independent_evidence_decides_a_tie_vetoes_a_contradiction_and_stands_in
         row = next(r for r in d.ranking if r.get("key") == "series_resistance")
         assert row.get("raw_test_waived", False) is named
         assert ("raw held-out test waived" in fragment(d, "")) is named
+        # the threshold and the BIC passed, so only the raw test stopped an undecided one; the page says so
+        assert row.get("vetoed_by_raw_test", False) is (verdict == "undecided")
+        assert ("(the raw held-out error is 0.1 % worse)" in fragment(d, "")) is (verdict == "undecided")
+
+
+def test_a_candidate_s_largest_move_of_a_calibrated_parameter_is_reported_in_sigmas():
+    """nominal_shift: the base parameter the candidate moved furthest, in the base fit's sigmas (a parameter
+    without a finite sigma is skipped); the page shows it from 2 sigma, with a note where the raw test stopped it."""
+    from types import SimpleNamespace
+
+    from verify.diagnose.engine import nominal_shift
+    from verify.diagnose.report_page import _shift, _shift_notes
+
+    base = SimpleNamespace(names=["v_air0_mL", "valve_C", "stuck"], theta={"v_air0_mL": 500.0, "valve_C": 1e-8,
+                                                                           "stuck": 1.0},
+                           sigma={"v_air0_mL": 7.0, "valve_C": 1e-10, "stuck": float("nan")})
+    cand = SimpleNamespace(theta={"v_air0_mL": 514.0, "valve_C": 0.99e-8, "stuck": 50.0, "fam.R_v": 1.4e5})
+    sh = nominal_shift(base, cand)
+    assert sh["parameter"] == "v_air0_mL" and sh["z"] == pytest.approx(2.0) and sh["to"] == 514.0
+    cand.theta["valve_C"] = 0.97e-8  # -3 sigma: now the furthest, whatever its sign
+    assert nominal_shift(base, cand)["parameter"] == "valve_C"
+    assert nominal_shift(SimpleNamespace(names=["stuck"], theta={"stuck": 1.0}, sigma={"stuck": 0.0}), cand) is None
+    row = {"key": "membrane_viscoelasticity", "heldout_improvement_pct": 85.4, "heldout_improvement_raw_pct": -135.1,
+           "delta_bic": -47.3, "vetoed_by_raw_test": True,
+           "nominal_shift": {"parameter": "v_air0_mL", "from": 499.75, "to": 513.41, "z": 2.02}}
+    assert _shift(row) == "; moved v_air0_mL 499.8 -> 513.4 (+2.0 sigma)"
+    note = _shift_notes([row])
+    assert "135.1 % worse" in note and "+2.0 sigma" in note and "spans the set points" in note
+    small = dict(row, nominal_shift=dict(row["nominal_shift"], z=1.5))
+    assert _shift(small) == "" and _shift_notes([small]) == ""
+    assert _shift_notes([dict(row, vetoed_by_raw_test=False)]) == ""  # shown in the table, not as a note
 
 
 def test_the_naming_tests_are_one_predicate_the_engine_and_the_threshold_calibration_share():

@@ -381,17 +381,20 @@ class Engine:
         included: ``naming_route``), and which test named it where that is not the gated one:
         ``named_on_heldout_alone`` (``passes_alone``: the BIC does not support it) or ``named_on_raw_evidence``
         (``passes_raw_evidence``: only the raw held-out error does)."""
-        cmp.pop("named_on_heldout_alone", None)
-        cmp.pop("named_on_raw_evidence", None)
+        for k in ("named_on_heldout_alone", "named_on_raw_evidence", "vetoed_by_raw_test"):
+            cmp.pop(k, None)
         gated, alone = self.thresholds_at(cmp["step"])
+        verdict = (cmp.get("side_evidence") or {}).get("verdict")
         route = naming_route(cmp["heldout_improvement"], cmp["heldout_improvement_raw"], cmp["delta_bic"], gated,
-                             (cmp.get("side_evidence") or {}).get("verdict"), cmp["heldout_improvement_raw_se"],
-                             alone, self.raw_evidence_at(cmp["step"]))
+                             verdict, cmp["heldout_improvement_raw_se"], alone, self.raw_evidence_at(cmp["step"]))
         cmp["significant"] = route is not None
         if route == "alone":
             cmp["named_on_heldout_alone"] = True
         elif route == "raw_evidence":
             cmp["named_on_raw_evidence"] = True
+        elif (route is None and verdict != "contradicted" and cmp["heldout_improvement"] > gated
+              and cmp["delta_bic"] < 0.0):
+            cmp["vetoed_by_raw_test"] = True  # the gated test's threshold and BIC passed; its raw test did not
 
     def _side_evidence(self, base: Fit, cand: Fit, cmp: dict) -> None:
         """Add the nominal's independent evidence (``side_evidence``: candidate against base, on the held-out
@@ -789,6 +792,25 @@ def _starts(x0: np.ndarray, lo: np.ndarray, hi: np.ndarray, n_fixed_sign: int) -
     return starts
 
 
+def nominal_shift(base: Fit, f: Fit) -> dict | None:
+    """The base model's parameter that a candidate's fit moved furthest, in the base fit's standard deviations:
+    ``{"parameter", "from", "to", "z"}``, or None where no base parameter has a finite sigma.
+
+    Reported, never a naming test. A candidate whose fit drags a calibrated parameter along a ridge the training
+    beats leave loose can predict held-out beats at another set point worse although its own parameter is right
+    (membrane_viscoelasticity 91701: R_v within 9 %, v_air0 +13.7 mL = 2.2 sigma, raw held-out error 135 % worse;
+    docs/synth.md, session 24)."""
+    best = None
+    for n in base.names:
+        s = base.sigma.get(n)
+        if n not in f.theta or s is None or not np.isfinite(s) or s <= 0.0:
+            continue
+        z = (f.theta[n] - base.theta[n]) / s
+        if best is None or abs(z) > abs(best["z"]):
+            best = {"parameter": n, "from": float(base.theta[n]), "to": float(f.theta[n]), "z": float(z)}
+    return best
+
+
 def _rank_row(a: Augmentation, f: Fit, cmp: dict, base: Fit, groups: dict) -> dict:
     eff = {n.split(".", 1)[1]: {"value": f.theta[n], "sigma": f.sigma[n]}
            for n in f.names if n.startswith(a.key + ".")}
@@ -799,8 +821,9 @@ def _rank_row(a: Augmentation, f: Fit, cmp: dict, base: Fit, groups: dict) -> di
             "heldout_improvement_unprofiled_pct": 100.0 * cmp["heldout_improvement_unprofiled"],
             "delta_aic": cmp["delta_aic"], "delta_bic": cmp["delta_bic"], "significant": cmp["significant"],
             "parameters": eff, "aliases": [k for k in groups.get(a.key, []) if k != a.key],
-            **{k: cmp[k] for k in ("side_evidence", "raw_test_waived", "named_on_heldout_alone", "named_on_raw_evidence")
-               if k in cmp}}
+            "nominal_shift": nominal_shift(base, f),
+            **{k: cmp[k] for k in ("side_evidence", "raw_test_waived", "named_on_heldout_alone", "named_on_raw_evidence",
+                                   "vetoed_by_raw_test") if k in cmp}}
 
 
 def _param_table(f: Fit, nominal_params: list[Param]) -> dict:

@@ -133,6 +133,40 @@ def _named_how(r: dict) -> str:
     return ""
 
 
+SHIFT_SHOWN_Z = 2.0  # a candidate's move of a calibrated parameter by this many of the nominal fit's sigmas is shown
+
+
+def _shift(r: dict) -> str:
+    """A ranking row's largest move of a calibrated parameter, where it is SHIFT_SHOWN_Z sigmas or more."""
+    sh = r.get("nominal_shift")
+    if not sh or abs(sh["z"]) < SHIFT_SHOWN_Z:
+        return ""
+    return f"; moved {sh['parameter']} {sh['from']:.4g} -> {sh['to']:.4g} ({sh['z']:+.1f} sigma)"
+
+
+def _raw_veto(r: dict) -> str:
+    """Why a row that passed the threshold and the BIC is not significant (empty otherwise)."""
+    return (f" (the raw held-out error is {-r['heldout_improvement_raw_pct']:.1f} % worse)"
+            if r.get("vetoed_by_raw_test") else "")
+
+
+def _shift_notes(ranking: list[dict]) -> str:
+    """In words: the candidates the raw test stopped while their fit moved a calibrated parameter far, which is
+    what a training part at one operating point leaves loose (docs/synth.md, session 24)."""
+    rows = [r for r in ranking if r.get("vetoed_by_raw_test") and _shift(r)]
+    if not rows:
+        return ""
+    items = "".join(
+        f"<li><code>{html.escape(r['key'])}</code>: held-out improvement {r['heldout_improvement_pct']:.1f} % "
+        f"and BIC {r['delta_bic']:+.1f}, but the raw held-out error is {-r['heldout_improvement_raw_pct']:.1f} % "
+        f"worse, and its fit moved <code>{html.escape(r['nominal_shift']['parameter'])}</code> by "
+        f"{r['nominal_shift']['z']:+.1f} sigma of the nominal fit.</li>" for r in rows)
+    return ("<p>Stopped by the raw held-out test while moving a calibrated parameter:</p><ul>" + items + "</ul>"
+            "<p>Such a fit can be right about its effect and still predict the held-out beats worse, when the "
+            "training beats leave the moved parameter loose (one set point) and the held-out beats sit elsewhere. "
+            "A recording whose training part spans the set points would tell.</p>")
+
+
 def fragment(diag: Diagnosis, figure_html: str) -> str:
     """The diagnosis as an HTML fragment around an already-rendered figure tag."""
     d = diag.to_json()
@@ -207,12 +241,13 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
             row.append(f"{r['heldout_improvement_unprofiled_pct']:.2f} %")
         raw_se = f" +- {r['heldout_improvement_raw_se_pct']:.2f}" if r.get("heldout_improvement_raw_se_pct") else ""
         rows.append(row + [f"{r['heldout_improvement_raw_pct']:.2f}{raw_se} %", r["delta_aic"], r["delta_bic"],
-                           ("yes" if r["significant"] else "no") + _evidence(r) + _named_how(r), pv + ties(r)])
+                           ("yes" if r["significant"] else "no") + _evidence(r) + _named_how(r) + _raw_veto(r),
+                           pv + _shift(r) + ties(r)])
     head = ["family", "channel", "held-out improvement (beat-avg" + (", profiled)" if profiled else ")")]
     head += ["beat-avg, not profiled"] if profiled else []
     parts.append("<h3>Ranking of the families against the nominal (first step)</h3>" + _table(
         rows, head + ["held-out improvement (raw, +- its standard error)", "dAIC", "dBIC", "significant",
-                      "fitted effect parameters"]))
+                      "fitted effect parameters"]) + _shift_notes(d["ranking"]))
     if len(d["forward_search"]) > 1:
         srows = [[s["step"], s["added"] or "(stop: nothing significant)",
                   f"{100 * s['heldout_improvement']:.2f} %" if s.get("heldout_improvement") is not None else ""]
