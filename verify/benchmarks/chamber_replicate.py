@@ -13,7 +13,7 @@ it) and prints ``diagnose_chamber.score`` with its 95 % intervals.
 (``data/benchmarks/chamber_replicate2.jsonl``), ``--seed0 50000`` (THIRD_SEED0) the third
 (``chamber_replicate3.jsonl``), ``--seed0 80000`` (FOURTH_SEED0) the fourth (``chamber_replicate4.jsonl``),
 ``--seed0 90000`` (FIFTH_SEED0) the fifth (``chamber_replicate5.jsonl``), ``--seed0 100000`` (SIXTH_SEED0) the
-sixth (``chamber_replicate6.jsonl``).
+sixth (``chamber_replicate6.jsonl``), ``--seed0 110000`` (SEVENTH_SEED0) the seventh (``chamber_replicate7.jsonl``).
 
 Never: tune on it. Once committed (``data/benchmarks/chamber_replicate.jsonl``) it is a second benchmark of
 the engine it was run on, scored beside the first in the report, not a training set.
@@ -43,6 +43,9 @@ FOURTH_SEED0 = 80000
 FIFTH_SEED0 = 90000
 # a sixth, drawn in session 24 with no change to the engine since the fifth: more of the same estimate
 SIXTH_SEED0 = 100000
+# a seventh, drawn in session 24 after the ranking began to log vetoed_by_raw_test: the first sample on which the
+# raw condition's question (verify.benchmarks.chamber_raw_test) is asked of rows no one had read
+SEVENTH_SEED0 = 110000
 # every committed one-effect sample, by its log's stem: the benchmark and the replicates in the order they were drawn
 SAMPLE_LOGS = {stem: ROOT / "data" / "benchmarks" / f"{stem}.jsonl"
                for stem in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3",
@@ -68,7 +71,8 @@ def seeds_in_use(seed0: int) -> set[int]:
     used = ({s for _, s in benchmark_cases(5, 10)} | set(range(CAL_SEED0, CAL_SEED0 + 100))
             | set(range(LATER_SEED0, LATER_SEED0 + 100))
             | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)})
-    for other in (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0, SIXTH_SEED0):
+    for other in (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0, SIXTH_SEED0,
+                  SEVENTH_SEED0):
         if other != seed0:
             used |= {s for _, s in replicate_cases(2, 5, other)}
     return used
@@ -89,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=REPLICATE_SEED0,
                     help=f"the seed origin ({REPLICATE_SEED0}: the committed replicate; {SECOND_SEED0}: the second; "
-                         f"{THIRD_SEED0}: the third; {FOURTH_SEED0}: the fourth; {FIFTH_SEED0}: the fifth; {SIXTH_SEED0}: the sixth)")
+                         f"{THIRD_SEED0}: the third; {FOURTH_SEED0}: the fourth; {FIFTH_SEED0}: the fifth; "
+                         f"{SIXTH_SEED0}: the sixth; {SEVENTH_SEED0}: the seventh)")
     a = ap.parse_args(argv)
     for name, v, least in (("--per-family", a.per_family, 1), ("--none", a.none, 0), ("--workers", a.workers, 1)):
         if v < least:

@@ -380,7 +380,8 @@ class Engine:
         """A comparison's ``significant`` (the naming tests at its step's thresholds, its side evidence's verdict
         included: ``naming_route``), and which test named it where that is not the gated one:
         ``named_on_heldout_alone`` (``passes_alone``: the BIC does not support it) or ``named_on_raw_evidence``
-        (``passes_raw_evidence``: only the raw held-out error does)."""
+        (``passes_raw_evidence``: only the raw held-out error does); and ``vetoed_by_raw_test`` where only the
+        gated test's raw condition stopped it (reported, session 24)."""
         for k in ("named_on_heldout_alone", "named_on_raw_evidence", "vetoed_by_raw_test"):
             cmp.pop(k, None)
         gated, alone = self.thresholds_at(cmp["step"])
