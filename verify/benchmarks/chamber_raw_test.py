@@ -12,11 +12,11 @@ held-out ties). The 46 no-effect calibration records (``chamber_null_rankings.js
 with the condition and without it, the rows that change, and the no-effect records that would get a name.
 ``--max-z Z`` relaxes it only for candidates no more than Z standard errors worse.
 
-Never: change what the engine names. Session 24 (docs/synth.md): without the condition the seven samples name
-210/240 first where the engine names 208. It adds 1004, 51101 and 91701, loses 51000, and gives a name to no
-no-effect record (not the 46, nor the samples' 40). The question was asked after reading 91701 and 1004, two of
-the rows it adds, and the sixth replicate, the one sample not read before, has no row it changes. So it is not
-adopted.
+Never: change what the engine names. Session 24 (docs/synth.md): without the condition the first seven samples
+name 210/240 first where the engine names 208. It adds 1004, 51101 and 91701, loses 51000, and gives a name to no
+no-effect record (not the 46, nor the samples' 40). The question was asked after reading 91701 and 1004. The
+seventh replicate, drawn after it, changes one row, channel_skew 112800, `unexplained` -> right: 234 -> 237 of 270
+over all eight. Not adopted yet (it needs the two-effect cases diagnosed again, and one unread row is little).
 """
 
 from __future__ import annotations

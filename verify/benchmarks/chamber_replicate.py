@@ -49,7 +49,8 @@ SEVENTH_SEED0 = 110000
 # every committed one-effect sample, by its log's stem: the benchmark and the replicates in the order they were drawn
 SAMPLE_LOGS = {stem: ROOT / "data" / "benchmarks" / f"{stem}.jsonl"
                for stem in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3",
-                            "chamber_replicate4", "chamber_replicate5", "chamber_replicate6")}
+                            "chamber_replicate4", "chamber_replicate5", "chamber_replicate6",
+                            "chamber_replicate7")}
 
 
 def replicate_cases(per_family: int = 1, n_none: int = 5, seed0: int = REPLICATE_SEED0) -> list[tuple[str, int]]:

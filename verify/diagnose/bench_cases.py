@@ -37,7 +37,7 @@ def diagnose_synth(syn, effect: str, seed: int) -> dict:
     keep = ("key", "heldout_improvement_pct", "heldout_improvement_raw_pct", "heldout_improvement_raw_se_pct",
             "heldout_improvement_unprofiled_pct",
             "delta_aic", "delta_bic", "significant", "aliases", "parameters", "side_evidence", "raw_test_waived",
-            "named_on_heldout_alone", "named_on_raw_evidence")
+            "named_on_heldout_alone", "named_on_raw_evidence", "vetoed_by_raw_test", "nominal_shift")
     ranking = [{k: r[k] for k in keep if k in r} for r in d.ranking if r.get("applicable", True)]
     truth = syn.truth
     if effect != "none" and "footprint_beat_replay_rel_noise" not in truth:

@@ -152,7 +152,9 @@ _HEADINGS = {"chamber_replicate": "Replicate on fresh seeds",
              "chamber_replicate5": "Fifth replicate on fresh seeds (seeds 90000+, drawn in session 23 on the "
                                    "raw-evidence route without its BIC condition)",
              "chamber_replicate6": "Sixth replicate on fresh seeds (seeds 100000+, drawn in session 24 on the "
-                                   "same engine as the fifth)"}
+                                   "same engine as the fifth)",
+             "chamber_replicate7": "Seventh replicate on fresh seeds (seeds 110000+, drawn in session 24, the first "
+                                   "sample on which dropping the raw condition is asked of unread rows)"}
 REPLICATES = tuple((stem, _HEADINGS[stem]) for stem in SAMPLE_LOGS if stem != "chamber")
 
 
