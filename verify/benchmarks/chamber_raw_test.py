@@ -32,14 +32,14 @@ NULL_RANKINGS = ROOT / "data" / "benchmarks" / "chamber_null_rankings.jsonl"
 
 def vetoed(cand: dict, gated_pct: float) -> bool:
     """Whether only the raw held-out test kept ``cand`` (a logged ranking row) from the gated name: not
-    significant, not contradicted by side evidence, above ``gated_pct`` with a lower BIC, and raw-worse."""
-    from verify.diagnose.engine import passes_raw_test
+    significant, and ``engine.only_raw_test_fails`` at the threshold ``gated_pct`` (the engine's
+    ``vetoed_by_raw_test``, which rows logged before session 24 lack)."""
+    from verify.diagnose.engine import only_raw_test_fails
 
-    verdict = (cand.get("side_evidence") or {}).get("verdict")
-    return (not cand["significant"] and verdict != "contradicted" and cand["heldout_improvement_pct"] > gated_pct
-            and cand["delta_bic"] < 0.0
-            and not passes_raw_test(cand["heldout_improvement_raw_pct"] / 100.0,
-                                    cand.get("heldout_improvement_raw_se_pct", 0.0) / 100.0))
+    return not cand["significant"] and only_raw_test_fails(
+        cand["heldout_improvement_pct"] / 100.0, cand["heldout_improvement_raw_pct"] / 100.0, cand["delta_bic"],
+        gated_pct / 100.0, (cand.get("side_evidence") or {}).get("verdict"),
+        cand.get("heldout_improvement_raw_se_pct", 0.0) / 100.0)
 
 
 def relaxed(row: dict, gated_pct: float, max_z: float | None = None) -> dict:

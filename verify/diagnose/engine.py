@@ -393,9 +393,9 @@ class Engine:
             cmp["named_on_heldout_alone"] = True
         elif route == "raw_evidence":
             cmp["named_on_raw_evidence"] = True
-        elif (route is None and verdict != "contradicted" and cmp["heldout_improvement"] > gated
-              and cmp["delta_bic"] < 0.0):
-            cmp["vetoed_by_raw_test"] = True  # the gated test's threshold and BIC passed; its raw test did not
+        elif route is None and only_raw_test_fails(cmp["heldout_improvement"], cmp["heldout_improvement_raw"],
+                                                   cmp["delta_bic"], gated, verdict, cmp["heldout_improvement_raw_se"]):
+            cmp["vetoed_by_raw_test"] = True
 
     def _side_evidence(self, base: Fit, cand: Fit, cmp: dict) -> None:
         """Add the nominal's independent evidence (``side_evidence``: candidate against base, on the held-out
@@ -718,6 +718,15 @@ def naming_route(improvement: float, improvement_raw: float, delta_bic: float, t
     if passes_raw_evidence(improvement, improvement_raw, threshold_raw_evidence, raw_se):
         return "raw_evidence"
     return None
+
+
+def only_raw_test_fails(improvement: float, improvement_raw: float, delta_bic: float, threshold: float,
+                        verdict: str | None = None, raw_se: float = 0.0) -> bool:
+    """Whether, of the gated test (``naming_route``, the same arguments), the threshold and the BIC pass and only
+    the raw condition (``passes_raw_test``) fails: what a ranking marks ``vetoed_by_raw_test`` where no other
+    route named the candidate, and what ``verify.benchmarks.chamber_raw_test`` re-scores."""
+    return (verdict not in ("contradicted", "supported") and improvement > threshold and delta_bic < 0.0
+            and not passes_raw_test(improvement_raw, raw_se))
 
 
 def raw_lower_bound(improvement_raw: float, raw_se: float) -> float:
