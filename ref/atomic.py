@@ -196,9 +196,7 @@ def _swap_in(staging: Path, target: Path, files: list[Path]) -> None:
                 dest.unlink()
             if (backup / rel).exists():
                 os.replace(backup / rel, dest)
-        for folder in sorted(made, key=lambda p: -len(p.parts)):  # deepest first; only if left empty
-            with contextlib.suppress(OSError):
-                folder.rmdir()
+        _remove_empty(made)
         raise KitError(f"cannot write: {exc.strerror}; the folder is as it was", file=target,
                        field="--out") from exc
     finally:
