@@ -15,8 +15,8 @@ with the condition and without it, the rows that change, and the no-effect recor
 Never: change what the engine names. Session 24 (docs/synth.md): without the condition the first seven samples
 name 210/240 first where the engine names 208. It adds 1004, 51101 and 91701, loses 51000, and gives a name to no
 no-effect record (not the 46, nor the samples' 40). The question was asked after reading 91701 and 1004. The
-seventh replicate, drawn after it, changes one row, channel_skew 112800, `unexplained` -> right: 234 -> 237 of 270
-over all eight. Not adopted yet (it needs the two-effect cases diagnosed again, and one unread row is little).
+seventh and eighth replicates, drawn after it, change one row, channel_skew 112800, `unexplained` -> right: 261 ->
+264 of 300 over all nine. Not adopted yet (it needs the two-effect cases diagnosed again, and one unread row is little).
 """
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ it) and prints ``diagnose_chamber.score`` with its 95 % intervals.
 (``data/benchmarks/chamber_replicate2.jsonl``), ``--seed0 50000`` (THIRD_SEED0) the third
 (``chamber_replicate3.jsonl``), ``--seed0 80000`` (FOURTH_SEED0) the fourth (``chamber_replicate4.jsonl``),
 ``--seed0 90000`` (FIFTH_SEED0) the fifth (``chamber_replicate5.jsonl``), ``--seed0 100000`` (SIXTH_SEED0) the
-sixth (``chamber_replicate6.jsonl``), ``--seed0 110000`` (SEVENTH_SEED0) the seventh (``chamber_replicate7.jsonl``).
+sixth (``chamber_replicate6.jsonl``), ``--seed0 110000`` (SEVENTH_SEED0) the seventh (``chamber_replicate7.jsonl``),
+``--seed0 120000`` (EIGHTH_SEED0) the eighth (``chamber_replicate8.jsonl``).
 
 Never: tune on it. Once committed (``data/benchmarks/chamber_replicate.jsonl``) it is a second benchmark of
 the engine it was run on, scored beside the first in the report, not a training set.
@@ -46,11 +47,14 @@ SIXTH_SEED0 = 100000
 # a seventh, drawn in session 24 after the ranking began to log vetoed_by_raw_test: the first sample on which the
 # raw condition's question (verify.benchmarks.chamber_raw_test) is asked of rows no one had read
 SEVENTH_SEED0 = 110000
+# an eighth, drawn in session 24 right after the seventh, the first whose rows log vetoed_by_raw_test and
+# nominal_shift
+EIGHTH_SEED0 = 120000
 # every committed one-effect sample, by its log's stem: the benchmark and the replicates in the order they were drawn
 SAMPLE_LOGS = {stem: ROOT / "data" / "benchmarks" / f"{stem}.jsonl"
                for stem in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3",
                             "chamber_replicate4", "chamber_replicate5", "chamber_replicate6",
-                            "chamber_replicate7")}
+                            "chamber_replicate7", "chamber_replicate8")}
 
 
 def replicate_cases(per_family: int = 1, n_none: int = 5, seed0: int = REPLICATE_SEED0) -> list[tuple[str, int]]:
@@ -73,7 +77,7 @@ def seeds_in_use(seed0: int) -> set[int]:
             | set(range(LATER_SEED0, LATER_SEED0 + 100))
             | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)})
     for other in (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0, SIXTH_SEED0,
-                  SEVENTH_SEED0):
+                  SEVENTH_SEED0, EIGHTH_SEED0):
         if other != seed0:
             used |= {s for _, s in replicate_cases(2, 5, other)}
     return used
@@ -95,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed0", type=int, default=REPLICATE_SEED0,
                     help=f"the seed origin ({REPLICATE_SEED0}: the committed replicate; {SECOND_SEED0}: the second; "
                          f"{THIRD_SEED0}: the third; {FOURTH_SEED0}: the fourth; {FIFTH_SEED0}: the fifth; "
-                         f"{SIXTH_SEED0}: the sixth; {SEVENTH_SEED0}: the seventh)")
+                         f"{SIXTH_SEED0}: the sixth; {SEVENTH_SEED0}: the seventh; "
+                         f"{EIGHTH_SEED0}: the eighth)")
     a = ap.parse_args(argv)
     for name, v, least in (("--per-family", a.per_family, 1), ("--none", a.none, 0), ("--workers", a.workers, 1)):
         if v < least:

@@ -154,7 +154,9 @@ _HEADINGS = {"chamber_replicate": "Replicate on fresh seeds",
              "chamber_replicate6": "Sixth replicate on fresh seeds (seeds 100000+, drawn in session 24 on the "
                                    "same engine as the fifth)",
              "chamber_replicate7": "Seventh replicate on fresh seeds (seeds 110000+, drawn in session 24, the first "
-                                   "sample on which dropping the raw condition is asked of unread rows)"}
+                                   "sample on which dropping the raw condition is asked of unread rows)",
+             "chamber_replicate8": "Eighth replicate on fresh seeds (seeds 120000+, drawn in session 24, the first "
+                                   "whose rows log vetoed_by_raw_test and nominal_shift)"}
 REPLICATES = tuple((stem, _HEADINGS[stem]) for stem in SAMPLE_LOGS if stem != "chamber")
 
 
