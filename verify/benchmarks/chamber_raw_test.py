@@ -95,7 +95,7 @@ def report(max_z: float | None = None) -> dict:
         for k in right:
             right[k] += s[k]
         changed_all += [dict(c, sample=stem) for c in changed]
-    nulls = [json.loads(line) for line in NULL_RANKINGS.read_text().splitlines() if line.strip()]
+    nulls = read_log(NULL_RANKINGS, ("seed", "ranking"))
     return {"gated_threshold_pct": gated_pct, "max_z": max_z, "samples": samples, "pooled": right,
             "changed": changed_all, "null_records": len(nulls),
             "null_records_named": null_names(nulls, gated_pct, max_z)}

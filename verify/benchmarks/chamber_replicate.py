@@ -44,12 +44,15 @@ FOURTH_SEED0 = 80000
 FIFTH_SEED0 = 90000
 # a sixth, drawn in session 24 with no change to the engine since the fifth: more of the same estimate
 SIXTH_SEED0 = 100000
-# a seventh, drawn in session 24 after the ranking began to log vetoed_by_raw_test: the first sample on which the
-# raw condition's question (verify.benchmarks.chamber_raw_test) is asked of rows no one had read
+# a seventh, drawn in session 24 after the raw condition's question (verify.benchmarks.chamber_raw_test) was
+# asked: the first sample to ask it of rows no one had read (its rows do not log vetoed_by_raw_test yet)
 SEVENTH_SEED0 = 110000
 # an eighth, drawn in session 24 right after the seventh, the first whose rows log vetoed_by_raw_test and
 # nominal_shift
 EIGHTH_SEED0 = 120000
+# every replicate's origin, in the order drawn
+ORIGINS = (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0, SIXTH_SEED0, SEVENTH_SEED0,
+           EIGHTH_SEED0)
 # every committed one-effect sample, by its log's stem: the benchmark and the replicates in the order they were drawn
 SAMPLE_LOGS = {stem: ROOT / "data" / "benchmarks" / f"{stem}.jsonl"
                for stem in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3",
@@ -76,8 +79,7 @@ def seeds_in_use(seed0: int) -> set[int]:
     used = ({s for _, s in benchmark_cases(5, 10)} | set(range(CAL_SEED0, CAL_SEED0 + 100))
             | set(range(LATER_SEED0, LATER_SEED0 + 100))
             | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)})
-    for other in (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0, SIXTH_SEED0,
-                  SEVENTH_SEED0, EIGHTH_SEED0):
+    for other in ORIGINS:
         if other != seed0:
             used |= {s for _, s in replicate_cases(2, 5, other)}
     return used
@@ -97,10 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--seed0", type=int, default=REPLICATE_SEED0,
-                    help=f"the seed origin ({REPLICATE_SEED0}: the committed replicate; {SECOND_SEED0}: the second; "
-                         f"{THIRD_SEED0}: the third; {FOURTH_SEED0}: the fourth; {FIFTH_SEED0}: the fifth; "
-                         f"{SIXTH_SEED0}: the sixth; {SEVENTH_SEED0}: the seventh; "
-                         f"{EIGHTH_SEED0}: the eighth)")
+                    help=f"the seed origin ({', '.join(map(str, ORIGINS))}: the committed replicates, first to "
+                         "last)")
     a = ap.parse_args(argv)
     for name, v, least in (("--per-family", a.per_family, 1), ("--none", a.none, 0), ("--workers", a.workers, 1)):
         if v < least:
