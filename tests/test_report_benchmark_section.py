@@ -241,3 +241,34 @@ def test_section_states_how_often_the_committed_bounds_held_the_truth(tmp_path, 
     assert "interval held the truth in 1/1." in html
     assert "inside the stated bound in 0/1; not: orifice_law 3." in html
     assert "held 0 in 2/3; not: sensor_gain_offset[w_mm].gain." in html
+
+
+def test_section_leads_with_the_pooled_figures_and_folds_the_run_history(tmp_path, monkeypatch):
+    """The section opens with the family figure on the benchmark and pooled against the goal, what the pooled
+    misses were answered, and one table row per sample; how each sample was run sits behind a <details>."""
+    bench = [bench_row("air_leak", 1), bench_row("orifice_law", 2, "none"), bench_row("none", 3)]
+    rep = [bench_row("air_leak", 30000), bench_row("orifice_law", 30100, "none"),
+           bench_row("sensor_lag", 30200, "channel_skew"), bench_row("none", 31500, "orifice_law")]
+    _write(tmp_path / "chamber.jsonl", bench)
+    _write(tmp_path / "chamber_replicate.jsonl", rep)
+    for name in ("chamber", "chamber_replicate"):
+        (tmp_path / f"{name}.json").write_text(json.dumps({"setup": f"{name} setup", "commit": f"{name}-c",
+                                                            "date": "d", "machine": "m", "note": f"{name} note"}))
+    monkeypatch.setattr(section, "RESULTS", tmp_path)
+    html = section.build(ReportContext(out_dir=tmp_path))
+    lead = html[:html.index("<table>")]
+    # 1 of 2 on the benchmark; 2 of 5 pooled; three misses, two answered none (orifice_law twice), one another
+    assert "named first in 1/2 (95 % interval 0.09-0.91) of the benchmark's effect recordings" in lead
+    assert "2/5 (95 % interval 0.12-0.77) over all 2 committed samples pooled: the goal of 0.90 is not met" in lead
+    assert "Of the 3 misses pooled, 2 were answered <code>none</code> (orifice_law 2), 1 another family and 0" in lead
+    # the goals on the benchmark and pooled: none-accuracy 1/1 there, 1/2 pooled
+    assert "<td>chamber_none_accuracy</td><td>&gt;= 0.90</td><td>1.000</td>" in html
+    assert "<td>0.500</td><td>0.095-0.905</td><td>no</td>" in html
+    assert ("<td>replicate 1</td><td>30000</td><td>chamber_replicate-c, d</td><td>1/3 (0.06-0.79)</td>"
+            "<td>0/1 (0.00-0.79)</td><td>1/1</td><td>orifice_law 30100: none, sensor_lag 30200: channel_skew</td>"
+            in html)
+    assert "<td>orifice_law</td><td>0/1</td><td>0/2</td>" in html  # the benchmark's count, then the pooled one
+    # the replicate's own paragraph and both run notes are folded, after the figures
+    folded = html[html.index("<details><summary>How each sample was run"):]
+    assert "Replicate on fresh seeds" in folded and "chamber note" in folded and "chamber_replicate note" in folded
+    assert "chamber_replicate note" not in html[:html.index("<details>")]

@@ -68,13 +68,6 @@ def build(ctx) -> str:
     rows = logs("chamber.jsonl")
     meta = json.loads(meta_path.read_text(encoding="utf-8"))
     s = score(rows)
-    summary = []
-    for key, goal in GOALS.items():
-        v = s[key]
-        ci = s[key + "_ci95"]
-        summary.append({"key": key, "measured": "-" if v is None else f"{v:.3f}",
-                        "95 % interval (Wilson)": "-" if ci is None else f"{ci[0]:.3f}-{ci[1]:.3f}",
-                        "goal": f">= {goal:.2f}", "met": "-" if v is None else ("yes" if v >= goal else "no")})
     fam_rows = {}
     for r in rows:
         if r["effect"] == "none":
@@ -124,9 +117,123 @@ def build(ctx) -> str:
              f"{sum(r['correct'] for r in none)}/{len(none)}"
              + (f"; the others were answered {html.escape(', '.join(r['named'] for r in none if not r['correct']))}"
                 if any(not r["correct"] for r in none) else "") + ".</p>")
-    return (intro + table_html(summary) + table_html(table) + visible + nones + _replicate(logs)
-            + _later_steps(logs) + _limits(logs) + _history(logs) + _pump_experiment(logs)
-            + _beat_floor_experiment(logs) + fig)
+    samples = _samples(logs)
+    # CHOICE (session 25): the figures first, the run history folded away. A bench engineer reads what the
+    # diagnosis gets right and where it misses; how each sample was run and what earlier engines did is
+    # provenance, kept whole but behind a summary line.
+    return (_lead(samples) + table_html(_goals(samples)) + table_html(_sample_table(samples))
+            + "<p>Per family, on the committed benchmark (the misses with their visible footprint, below) and "
+              "over every committed sample:</p>" + table_html(_family_table(table, samples)) + visible + nones
+            + fig + _later_steps(logs) + _limits(logs)
+            + _fold("How each sample was run, and what was re-run since", intro + _replicate(logs))
+            + _fold("Experiments and earlier engines (not what the committed engine names)",
+                    _history(logs) + _pump_experiment(logs) + _beat_floor_experiment(logs)))
+
+
+def _fold(summary: str, body: str) -> str:
+    """``body`` behind a one-line ``<details>`` summary (nothing where the body is empty)."""
+    return f"<details><summary>{html.escape(summary)}</summary>{body}</details>" if body else ""
+
+
+def _samples(logs: Callable[[str], list[dict]]) -> list[tuple[str, dict, list[dict]]]:
+    """(label, meta, rows) of every committed one-effect sample in SAMPLE_LOGS' order, the benchmark first; a
+    sample whose log or meta file is missing is left out."""
+    out = []
+    for n, stem in enumerate(SAMPLE_LOGS):
+        meta_path, rs = RESULTS / f"{stem}.json", logs(f"{stem}.jsonl")
+        if rs and meta_path.exists():
+            label = "benchmark" if stem == "chamber" else f"replicate {n}"
+            out.append((label, json.loads(meta_path.read_text(encoding="utf-8")), rs))
+    return out
+
+
+def _pooled(samples: list[tuple[str, dict, list[dict]]]) -> list[dict]:
+    return [r for _label, _meta, rs in samples for r in rs]
+
+
+def _lead(samples: list[tuple[str, dict, list[dict]]]) -> str:
+    """The section in two sentences: the family figure on the benchmark and pooled, against the goal, and what
+    the pooled misses were answered (``none``, another family, ``unexplained``)."""
+    from verify.benchmarks.diagnose_chamber import score
+
+    bench, every = samples[0][2], _pooled(samples)
+    fam = score(every)["chamber_family_accuracy"]
+    goal = GOALS["chamber_family_accuracy"]
+    misses = [r for r in every if r["effect"] != "none" and not r["correct"]]
+    absorbed = [r for r in misses if r["named"] == "none"]
+    lost = [r for r in misses if r["named"] == "unexplained"]
+    other = len(misses) - len(absorbed) - len(lost)
+    by_family: dict[str, int] = {}
+    for r in absorbed:
+        by_family[r["effect"]] = by_family.get(r["effect"], 0) + 1
+    worst = ", ".join(f"{k} {v}" for k, v in sorted(by_family.items(), key=lambda kv: (-kv[1], kv[0])))
+    pooled = ("" if len(samples) == 1 else
+              f" and {_k_of_n(*_right(every))} over all {len(samples)} committed samples pooled")
+    met = "met" if fam is not None and fam >= goal else "not met"
+    return (f"<p><strong>In short.</strong> The right family is named first in {_k_of_n(*_right(bench))} of the "
+            f"benchmark's effect recordings{pooled}: the goal of {goal:.2f} is {met}. Of the {len(misses)} "
+            f"misses{' pooled' if len(samples) > 1 else ''}, {len(absorbed)} were answered <code>none</code>"
+            + (f" ({html.escape(worst)})" if worst else "")
+            + f", {other} another family and {len(lost)} <code>unexplained</code>.</p>")
+
+
+def _right(rows: list[dict], none: bool = False) -> tuple[int, int]:
+    sel = [r for r in rows if (r["effect"] == "none") == none]
+    return sum(bool(r["correct"]) for r in sel), len(sel)
+
+
+def _goals(samples: list[tuple[str, dict, list[dict]]]) -> list[dict]:
+    """Each goal of the issue on the benchmark, and (with more than one sample) on all samples pooled."""
+    from verify.benchmarks.diagnose_chamber import score
+
+    scored = {"benchmark": score(samples[0][2])}
+    if len(samples) > 1:
+        scored["pooled"] = score(_pooled(samples))
+    out = []
+    for key, goal in GOALS.items():
+        row = {"key": key, "goal": f">= {goal:.2f}"}
+        for name, s in scored.items():
+            v, ci = s[key], s[key + "_ci95"]
+            suffix = "" if name == "benchmark" else f" ({name})"
+            row.update({f"measured{suffix}": "-" if v is None else f"{v:.3f}",
+                        f"95 % interval (Wilson){suffix}": "-" if ci is None else f"{ci[0]:.3f}-{ci[1]:.3f}",
+                        f"met{suffix}": "-" if v is None else ("yes" if v >= goal else "no")})
+        out.append(row)
+    return out
+
+
+def _sample_table(samples: list[tuple[str, dict, list[dict]]]) -> list[dict]:
+    """One row per committed sample: its seeds, the commit it ran on, its three figures and its misses."""
+    rows = []
+    for label, meta, rs in samples:
+        named_ok = [r for r in rs if r["effect"] != "none" and r["correct"]]
+        rows.append({"sample": label, "seeds from": str(min(r["seed"] for r in rs)),
+                     "run on": f"{meta['commit']}, {meta['date']}",
+                     "right family first": _cell(*_right(rs)), "no effect: none": _cell(*_right(rs, True)),
+                     "parameter within 20 %": f"{sum(bool(r['param_ok']) for r in named_ok)}/{len(named_ok)}",
+                     "missed (planted seed: answered)": ", ".join(
+                         f"{r['effect']} {r['seed']}: {r['named']}" for r in rs
+                         if r["effect"] != "none" and not r["correct"]) or "-"})
+    return rows
+
+
+def _family_table(bench_table: list[dict], samples: list[tuple[str, dict, list[dict]]]) -> list[dict]:
+    """The benchmark's per-family table with each family's pooled count beside it."""
+    every = _pooled(samples)
+    out = []
+    for row in bench_table:
+        k, n = _right([r for r in every if r["effect"] == row["family"]])
+        out.append({"family": row["family"], "named first": row["named first"], "pooled": f"{k}/{n}",
+                    **{c: v for c, v in row.items() if c not in ("family", "named first")}})
+    return out
+
+
+def _cell(k: int, n: int) -> str:
+    """``k/n (lo-hi)``, the 95 % Wilson interval, for a table cell."""
+    from verify.benchmarks.diagnose_chamber import wilson_ci95
+
+    ci = wilson_ci95(k, n)
+    return f"{k}/{n}" + ("" if ci is None else f" ({ci[0]:.2f}-{ci[1]:.2f})")
 
 
 def _committed_logs() -> Callable[[str], list[dict]]:
@@ -210,9 +317,11 @@ def _later_steps(logs: Callable[[str], list[dict]]) -> str:
                    f"{100 * thr['heldout_improvement_later']:.1f} % (and "
                    f"{100 * thr['heldout_improvement_alone_later']:.1f} % for the held-out test alone), where the "
                    f"first name needs {100 * thr['heldout_improvement']:.1f} % (and "
-                   f"{100 * thr.get('heldout_improvement_alone', float('inf')):.1f} %). "
-                   f"{html.escape(thr.get('how_later', ''))} One-effect records of the committed samples named with "
-                   f"more than one family: {len(extra)} of {len(every)} ({html.escape(listed)}).</p>")
+                   f"{100 * thr.get('heldout_improvement_alone', float('inf')):.1f} %). One-effect records of the "
+                   f"committed samples named with more than one family: {len(extra)} of {len(every)} "
+                   f"({html.escape(listed)}).</p>"
+                   + _fold("How the later steps' thresholds were calibrated",
+                           f"<p>{html.escape(thr.get('how_later', ''))}</p>" if thr.get("how_later") else ""))
     log = RESULTS / COMMITTED.name
     meta_path = log.with_suffix(".json")
     if log.exists() and meta_path.exists():
@@ -230,8 +339,9 @@ def _later_steps(logs: Callable[[str], list[dict]]) -> str:
                    f"named in {fr('chamber_pairs_both_named')} cases, the first name a planted one in "
                    f"{fr('chamber_pairs_first_planted')}, planted effects named {fr('chamber_pairs_effects_named')}, "
                    f"cases with a name that was not planted {fr('chamber_pairs_with_false_name')}, and of the named "
-                   f"effects {fr('chamber_pairs_param_within_20pct')} with the parameter within 20 %. "
-                   f"Planted -&gt; named: {html.escape(cases)}. {html.escape(meta.get('note', ''))}</p>")
+                   f"effects {fr('chamber_pairs_param_within_20pct')} with the parameter within 20 %.</p>"
+                   + _fold("Each pair, planted -> named, and the run notes",
+                           f"<p>Planted -&gt; named: {html.escape(cases)}.</p><p>{html.escape(meta.get('note', ''))}</p>"))
     return "".join(out)
 
 
@@ -258,7 +368,8 @@ def _limits(logs: Callable[[str], list[dict]]) -> str:
             f"named parameter's interval held the truth in {html.escape(held('named_interval'))}. A planted family "
             f"that was not named had its truth inside the stated bound in {html.escape(held('bound_not_named'))}. "
             "On the records without an effect, the two-sided bounds held 0 in "
-            f"{html.escape(held('none_two_sided_hold_zero'))}. {html.escape(meta.get('note', ''))}</p>")
+            f"{html.escape(held('none_two_sided_hold_zero'))}.</p>"
+            + _fold("Run notes", f"<p>{html.escape(meta['note'])}</p>" if meta.get("note") else ""))
 
 
 def _frac(rs: list[dict], none: bool) -> str:
