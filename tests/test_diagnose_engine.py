@@ -207,10 +207,16 @@ def test_profiled_comparison_discounts_a_calibration_error_but_keeps_a_planted_e
 def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_tests(monkeypatch):
     rec, _ = make_recording("series_resistance", 42, duration_s=40.0, size_over_noise=3.0)
     fams = [_series_stand_in("series_resistance"), _series_stand_in("membrane_nonlinear_elasticity")]
+    fams[0].bench_check = "a second tap{channel}"  # the twin states none: only this one is offered
     d = Engine(NOM, NOM.prepare(rec), families=fams).run()
     # identical hypotheses tie on the held-out beats and in BIC: the first in effects.md order is named
     assert d.effect == "membrane_nonlinear_elasticity"
     assert d.aliases and d.aliases[0]["indistinguishable_from"] == ["series_resistance"]
+    assert d.aliases[0]["bench_checks"] == {"series_resistance": "a second tap"}
+    from verify.diagnose.report_page import fragment
+
+    page = fragment(d, "")
+    assert "To tell them apart on the bench" in page and "<code>series_resistance</code>: a second tap" in page
     # the same tie where the twin fails a naming test (as if its BIC were higher): it is no alternative
     real = Engine.compare
 
@@ -223,9 +229,8 @@ def test_a_tie_names_by_effects_order_but_never_a_hypothesis_that_fails_the_test
     monkeypatch.setattr(Engine, "compare", twin_fails)
     d = Engine(NOM, NOM.prepare(rec), families=fams).run()
     assert d.effect == "series_resistance" and not d.aliases
-    # the ranking still shows the held-out tie, marked as no alternative
-    from verify.diagnose.report_page import fragment
-
+    # the ranking still shows the held-out tie, marked as no alternative, and offers no bench check
+    assert "To tell them apart" not in fragment(d, "")
     assert "(held-out ties: membrane_nonlinear_elasticity, not significant)" in fragment(d, "")
 
     def twin_bic_higher(self, base, cand, basis=None, step=1):

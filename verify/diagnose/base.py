@@ -194,6 +194,17 @@ class Augmentation(ABC):
     # The synthetic benchmark compares these parameters with the planted truth.
     effect_parameters: ClassVar[tuple[str, ...]] = ()
 
+    # A bench measurement, independent of the recording, that shows this family if it is there: what the page
+    # offers where the recording cannot tell the family from another (an alias). ``{channel}`` is filled in;
+    # ``bench_checks_by_channel`` overrides it for a channel whose check differs. Advice, not run by the kit.
+    bench_check: ClassVar[str] = ""
+    bench_checks_by_channel: ClassVar[dict[str, str]] = {}
+
+    def bench_check_text(self) -> str:
+        """This hypothesis's bench check ("" where its family states none)."""
+        text = self.bench_checks_by_channel.get(self.channel or "", self.bench_check)
+        return text.format(channel=self.channel or "")
+
 
 @dataclass
 class Diagnosis:

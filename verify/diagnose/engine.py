@@ -463,7 +463,9 @@ class Engine:
             if len(tied) > 1:
                 pick, others, why = pick_among_tied(tied, {k: by_key[k][2] for k in tied})
                 best_a, best_fit, best_cmp = by_key[pick]
-                aliases.append({"named": pick, "indistinguishable_from": others, "why": why})
+                checks = {k: by_key[k][0].bench_check_text() for k in [pick] + others}
+                aliases.append({"named": pick, "indistinguishable_from": others, "why": why,
+                                "bench_checks": {k: v for k, v in checks.items() if v}})
             steps.append({"step": len(named) + 1, "added": best_a.key, "ranking": step_rows,
                           "heldout_improvement": best_cmp["heldout_improvement"]})
             named.append(best_a)

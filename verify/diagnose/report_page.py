@@ -167,6 +167,16 @@ def _shift_notes(ranking: list[dict]) -> str:
             "A recording whose training part spans the set points would tell.</p>")
 
 
+def _bench_checks(alias: dict) -> str:
+    """What a bench measurement outside the recording would show of each hypothesis in a tie (the families'
+    ``bench_check``), named first; nothing for a diagnosis written before they were kept."""
+    checks = alias.get("bench_checks") or {}
+    if not checks:
+        return ""
+    items = "".join(f"<li><code>{html.escape(k)}</code>: {html.escape(v)}</li>" for k, v in checks.items())
+    return f"<p>To tell them apart on the bench (advice; the kit does not run these):</p><ul>{items}</ul>"
+
+
 def fragment(diag: Diagnosis, figure_html: str) -> str:
     """The diagnosis as an HTML fragment around an already-rendered figure tag."""
     d = diag.to_json()
@@ -181,7 +191,7 @@ def fragment(diag: Diagnosis, figure_html: str) -> str:
     for al in d["aliases"]:
         parts.append(f"<p>Named <code>{html.escape(al['named'])}</code>; indistinguishable on this recording from "
                      + ", ".join(f"<code>{html.escape(k)}</code>" for k in al["indistinguishable_from"])
-                     + f" ({html.escape(al['why'])}).</p>")
+                     + f" ({html.escape(al['why'])}).</p>" + _bench_checks(al))
     thr = d["threshold"]
     profiled = bool(thr.get("profiled"))
     parts.append(f"<p>Naming threshold: held-out improvement of the beat-averaged residual"

@@ -18,6 +18,9 @@ class ChamberChannelSkew(ChamberChannelSlot):
                    "affected.")
     slots = {"p_fluid_mmHg": A_SKEW_FLUID_s, "p_air_mmHg": A_SKEW_AIR_s, "w_mm": A_SKEW_DEFL_s}
     channels_attr = "slot_skew_channels"
+    bench_check = ("Feed one common signal to every logger channel (a step from a signal source, or tap the "
+                   "chamber with the pump stopped): a skew shows as the {channel} sample of the step arriving "
+                   "late or early against the others.")
     effect_parameters = ("skew_s",)
 
     def channel_param(self) -> Param:

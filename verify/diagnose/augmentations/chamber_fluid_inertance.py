@@ -20,6 +20,9 @@ class ChamberFluidInertance(ChamberSlot):
     slot = A_INERTANCE_Pa_s2_per_m3
     param = Param("L_Pa_s2_per_m3", "Pa s^2/m^3", 3e6, 1e6, 2e8, "inertance of the outlet line (rho * length / area)",
                   1e6)
+    bench_check = ("Close the outlet clamp abruptly with the pump stopped, or tap the outlet line: inertance "
+                   "shows as P_f ringing at a frequency set by the line's inertance and the chamber's "
+                   "compliance; a shorter or wider line lowers it.")
     effect_parameters = ("L_Pa_s2_per_m3",)
 
 

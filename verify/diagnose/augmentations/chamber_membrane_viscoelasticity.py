@@ -18,6 +18,8 @@ class ChamberMembraneViscoelasticity(ChamberSlot):
     slot = A_VISCO_Pa_s_per_m3
     param = Param("R_v_Pa_s_per_m3", "Pa s/m^3", 1e5, 0.0, 2e8,
                   "viscous resistance of the membrane: P_f - P_a gains R_v dVm/dt", 1e5)
+    bench_check = ("Cycle the membrane volume with the outlet shut, slowly and then fast: latex damping "
+                   "shows as a P_f - P_a loop that opens with the rate; a static curve has none.")
     effect_parameters = ("R_v_Pa_s_per_m3",)
 
 

@@ -19,6 +19,8 @@ class ChamberPneumaticLine(ChamberSlot):
                    "late (the spool follows the command of T_d ago), so the air pressure lags the valve command.")
     slot = A_PNEU_DELAY_s
     param = Param("delay_s", "s", 2e-3, 0.0, 0.03, "transport delay of the valve's action on the chamber", 1e-3)
+    bench_check = ("Step the valve command with the chamber at rest and log both: a line shows as dead time "
+                   "before the air pressure moves, shrinking with a shorter line.")
     effect_parameters = ("delay_s",)
 
 

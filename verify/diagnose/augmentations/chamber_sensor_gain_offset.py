@@ -23,6 +23,11 @@ class ChamberSensorGainOffset(ChamberSlot):
     description = ("A transducer's calibration error on one channel: it reads (1+g)*x + o. On the chamber the "
                    "fluid channel also feeds the controller, which then follows the wrong reading; the residual "
                    "it explains is pressure-proportional (gain) or constant (offset) on that channel.")
+    bench_check = ("Check the {channel} transducer against a reference (a water column or a calibrated "
+                   "gauge) at two pressures: a gain or offset error shows directly.")
+    bench_checks_by_channel = {"w_mm": "Calibrate the laser with known injected volumes (compliance membrane "
+                                         "--calibrate): a gain error on w_mm shows as a fitted slope off the "
+                                         "nominal, an offset as a reading at zero volume."}
     effect_parameters = ("gain",)
 
     @classmethod

@@ -18,6 +18,9 @@ class ChamberSensorLag(ChamberChannelSlot):
                    "On the fluid and deflection channels the controller follows the lagged reading.")
     slots = {"p_fluid_mmHg": A_LAG_TAU_FLUID_s, "p_air_mmHg": A_LAG_TAU_AIR_s, "w_mm": A_LAG_TAU_DEFL_s}
     channels_attr = "slot_lag_channels"
+    bench_check = ("Apply a fast step to the {channel} sensor beside a fast reference (a pop test for a "
+                   "pressure, a quick volume step for the laser): a low-pass shows as the channel's slower "
+                   "rise.")
     effect_parameters = ("tau_s",)
 
     def channel_param(self) -> Param:

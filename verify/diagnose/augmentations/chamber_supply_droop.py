@@ -15,6 +15,8 @@ class ChamberSupplyDroop(ChamberSlot):
     description = ("The supply regulator sags under flow: supply gauge pressure * (1 - d * opening). Filling slower than expected at large openings.")
     slot = A_SUPPLY_DROOP_REL
     param = Param("droop_rel", "1", 0.01, 0.0, 0.9, "relative sag of the supply gauge pressure at full supply opening", 0.02)
+    bench_check = ("Put a gauge on the supply at the valve inlet and log it during a full-opening fill: "
+                   "droop shows as the supply pressure sagging with the flow.")
     effect_parameters = ("droop_rel",)
 
 

@@ -17,6 +17,9 @@ class ChamberTrappedAir(ChamberSlot):
                    "P_f and w smoother than the membrane volume alone allows).")
     slot = A_TRAPPED_AIR_m3
     param = Param("V_b0_m3", "m^3", 2e-6, 0.0, 1e-4, "bubble volume at atmospheric pressure", 1e-6)
+    bench_check = ("Bleed the hydraulic compartment (the chamber tilted, its bleed port up) and record "
+                   "again: a bubble shows as air at the port, and in a static fill as extra compliance that "
+                   "falls as P_f rises.")
     effect_parameters = ("V_b0_m3",)
 
 

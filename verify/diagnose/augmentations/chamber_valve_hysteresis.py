@@ -18,6 +18,8 @@ class ChamberValveHysteresis(ChamberSlot):
                    "until the command has travelled b: flat spots in the air pressure.")
     slot = A_VALVE_BACKLASH_mV
     param = Param("backlash_mV", "mV", 10.0, 0.0, 400.0, "total width of the valve's play, in command mV", 10.0)
+    bench_check = ("Sweep the valve command slowly up and down with the air chamber sealed: backlash shows "
+                   "as a band after each reversal where the air pressure does not move.")
     effect_parameters = ("backlash_mV",)
 
 

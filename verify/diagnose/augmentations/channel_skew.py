@@ -17,6 +17,8 @@ class ChannelSkew(Augmentation):
         "holds the value at t - delta (delta > 0: it lags). The model shifts the channel back by "
         "interpolation. The residual it explains is proportional to that channel's derivative.")
     hooks = frozenset({"input"})
+    bench_check = ("Feed one common signal to every logger channel (a step from a signal source): a skew "
+                   "shows as the {channel} sample of the step arriving late or early against the others.")
     effect_parameters = ("delta_s",)
 
     @classmethod

@@ -16,6 +16,8 @@ class FluidInertance(Augmentation):
         "form of the four-element Windkessel when Zc is present too). Its residual follows the flow's "
         "derivative: a swing at the start and at the end of systole, ringing when the line is long.")
     hooks = frozenset({"series"})
+    bench_check = ("Stop the pump abruptly or tap the inlet line with the loop filled: inertance shows as "
+                   "pressure ringing at a frequency set by the line and the compliance.")
     effect_parameters = ("L_mmHg_s2_per_mL",)
 
     def parameters(self, nominal, data):

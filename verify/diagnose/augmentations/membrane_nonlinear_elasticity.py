@@ -18,6 +18,8 @@ class NonlinearElasticity(Augmentation):
         "pressure, C(P) = C*exp(-b*(P - p_ref)) with b in 1/mmHg (b > 0: stiffer at high pressure). "
         "The systolic rise is steeper and the pulse larger at high pressure than a linear C predicts.")
     hooks = frozenset({"compliance"})
+    bench_check = ("Fill the compliance chamber (or the tubing) in known volume steps with the loop "
+                   "shut and read the pressure: stiffening shows as the pressure rising faster than linear.")
     effect_parameters = ("b_per_mmHg",)
 
     def parameters(self, nominal, data):

@@ -16,6 +16,9 @@ class OrificeLaw(Augmentation):
         "the resistance grows with flow. The pressure-flow relation is off at high and low flows, and "
         "the diastolic decay is faster at high pressure than at low pressure.")
     hooks = frozenset({"outflow"})
+    bench_check = ("Run the loop at several steady flows and plot the pressure drop over the peripheral "
+                   "resistance against the flow: a quadratic part shows as the drop growing faster than "
+                   "the flow.")
     effect_parameters = ("K_mmHg_s2_per_mL2",)
 
     def parameters(self, nominal, data):

@@ -18,6 +18,8 @@ class SensorGainOffset(Augmentation):
         "It is identifiable only where another channel pins the scale: with one pressure and one flow, "
         "R, C and the reservoir pressure absorb any gain and offset exactly.")
     hooks = frozenset({"output"})
+    bench_check = ("Check the {channel} transducer against a reference (a water column or a calibrated "
+                   "gauge) at two pressures: a gain or offset error shows directly.")
     effect_parameters = ("gain", "offset_mmHg")
 
     @classmethod

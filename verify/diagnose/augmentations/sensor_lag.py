@@ -37,6 +37,8 @@ class SensorLag(Augmentation):
         "prediction is lagged. In the FDA database the flow was low-passed at 10 Hz and the pressures "
         "at 55 Hz, so the channels do not share one bandwidth.")
     hooks = frozenset({"input", "output"})
+    bench_check = ("Apply a fast step to the {channel} sensor beside a fast reference (a pop test): a "
+                   "low-pass shows as the channel's slower rise.")
     effect_parameters = ("tau_s",)
 
     @classmethod

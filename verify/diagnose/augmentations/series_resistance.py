@@ -16,6 +16,8 @@ class SeriesResistance(Augmentation):
         "P = Pc + Zc*Q_in, so the residual it explains is in phase with the inflow and largest at the "
         "systolic upstroke. With Zc the two-element Windkessel becomes the three-element one.")
     hooks = frozenset({"series"})
+    bench_check = ("Add a pressure tap at the compliance chamber beside the one in use: a series "
+                   "resistance shows as a difference between the two in phase with the inflow.")
     effect_parameters = ("Zc_mmHg_s_per_mL",)
 
     def parameters(self, nominal, data):
