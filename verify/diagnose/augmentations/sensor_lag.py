@@ -37,8 +37,9 @@ class SensorLag(Augmentation):
         "prediction is lagged. In the FDA database the flow was low-passed at 10 Hz and the pressures "
         "at 55 Hz, so the channels do not share one bandwidth.")
     hooks = frozenset({"input", "output"})
-    bench_check = ("Apply a fast step to the {channel} sensor beside a fast reference (a pop test): a "
-                   "low-pass shows as the channel's slower rise.")
+    bench_check = ("Apply a fast step to the {channel} sensor beside a fast reference (a pop test for a "
+                   "pressure transducer, a fast valve closure for a flowmeter): a low-pass shows as the channel's "
+                   "slower rise.")
     effect_parameters = ("tau_s",)
 
     @classmethod
