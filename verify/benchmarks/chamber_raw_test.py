@@ -16,7 +16,8 @@ Never: change what the engine names. Session 24 (docs/synth.md): without the con
 name 210/240 first where the engine names 208. It adds 1004, 51101 and 91701, loses 51000, and gives a name to no
 no-effect record (not the 46, nor the samples' 40). The question was asked after reading 91701 and 1004. The
 seventh and eighth replicates, drawn after it, change one row, channel_skew 112800, `unexplained` -> right: 261 ->
-264 of 300 over all nine. Not adopted yet (it needs the two-effect cases diagnosed again, and one unread row is little).
+264 of 300 over all nine. Session 25: the ninth changes none, 287 -> 290 of 330 over all ten, one row gained and none
+lost on the 90 effect records drawn after the question. Not adopted (``engine.passes_raw_test``, session 25).
 """
 
 from __future__ import annotations

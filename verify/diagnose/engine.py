@@ -782,7 +782,13 @@ def passes_raw_test(improvement_raw: float, raw_se: float = 0.0) -> bool:
     is a coin toss for an effect whose held-out signal is a small part of the noise and of the calibration's
     own drift (series_resistance 2903: -1.7 % +- 1.5 % with the profiled improvement at 69 %). The standard
     error comes from the held-out beats' paired differences (``Engine.compare``); 0 (none known) is the
-    strict test."""
+    strict test.
+    CHOICE (session 25): kept at the first step too. Without it the ten samples would name 290 of 330 first
+    where the engine names 287 (``verify.benchmarks.chamber_raw_test``: +4 -1, one of the four on the 90 records
+    drawn after the question), and no no-effect record. But a name whose fit predicts the held-out beats worse
+    than the nominal by more than its uncertainty is not one the held-out test supports, and the issue's test
+    is the held-out prediction error; the page shows such a row as ``vetoed_by_raw_test``, with the calibrated
+    parameter its fit moved (``nominal_shift``)."""
     return bool(improvement_raw > -RAW_WORSE_Z * raw_se) if raw_se > 0.0 else bool(improvement_raw > 0.0)
 
 

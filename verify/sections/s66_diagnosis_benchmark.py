@@ -263,7 +263,9 @@ _HEADINGS = {"chamber_replicate": "Replicate on fresh seeds",
              "chamber_replicate7": "Seventh replicate on fresh seeds (seeds 110000+, drawn in session 24, the first "
                                    "sample on which dropping the raw condition is asked of unread rows)",
              "chamber_replicate8": "Eighth replicate on fresh seeds (seeds 120000+, drawn in session 24, the first "
-                                   "whose rows log vetoed_by_raw_test and nominal_shift)"}
+                                   "whose rows log vetoed_by_raw_test and nominal_shift)",
+             "chamber_replicate9": "Ninth replicate on fresh seeds (seeds 130000+, drawn in session 25 with nothing "
+                                   "changed in what the engine names)"}
 REPLICATES = tuple((stem, _HEADINGS[stem]) for stem in SAMPLE_LOGS if stem != "chamber")
 
 
