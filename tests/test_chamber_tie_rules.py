@@ -116,3 +116,30 @@ def test_fresh_cases_are_new_seeds_of_the_tying_families_and_a_run_resumes_its_l
         (f, tr.FRESH_SEED0 + 100 * i) for i, f in enumerate(tr.TIE_FAMILIES))
     assert len(out.read_text().splitlines()) == len(tr.TIE_FAMILIES)  # the new rows appended, none rewritten
     assert all(seed >= tr.FRESH_SEED0 > 8600 for _, seed in ran)  # above every benchmark seed
+
+
+def test_the_w_gain_check_s_committed_rows_are_its_cases_its_gains_on_w_and_its_seeds_kept_from_replicates():
+    """The committed gain-on-w / trapped_air check holds exactly W_GAIN_CASES, each gain planted on w_mm, the
+    engine rule gives back every one of its names, and no replicate origin may draw its seeds."""
+    from verify.benchmarks.chamber_replicate import ORIGINS, seeds_in_use
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    rows = read_log(tr.ROOT / "data" / "benchmarks" / "chamber_tie_w_gain.jsonl")
+    assert sorted((r["effect"], r["seed"]) for r in rows) == sorted(tr.W_GAIN_CASES)
+    assert all(r["truth_parameters"]["channel"] == "w_mm" for r in rows if r["effect"] == "sensor_gain_offset")
+    assert all(tr.rescored(r, "engine") is r for r in rows)
+    for origin in ORIGINS:
+        assert {s for _, s in tr.W_GAIN_CASES} <= seeds_in_use(origin)
+
+
+def test_w_gain_runs_its_cases_into_out(tmp_path, monkeypatch, capsys):
+    import json
+
+    import verify.diagnose.bench_cases as bench_cases
+
+    ran = []
+    monkeypatch.setattr(bench_cases, "run_cases", answering_none(ran))
+    out = tmp_path / "w.jsonl"
+    assert tr.main(["--w-gain", str(out), "--rule", "engine"]) == 0
+    assert sorted(ran) == sorted(tr.W_GAIN_CASES) and len(out.read_text().splitlines()) == len(tr.W_GAIN_CASES)
+    assert json.loads(capsys.readouterr().out)["rule"] == "engine"

@@ -16,6 +16,12 @@ is adopted by changing ``Engine.run`` and re-running the benchmark.
 Session 13: ``lowest_bic`` names two more committed cases right and none wrong, is neutral on 14 fresh cases
 (``data/benchmarks/chamber_tie_fresh.jsonl``), and drops the lumped benchmark from 0.80 to 0.633 (docs/synth.md):
 not adopted.
+
+Session 25: ``--w-gain OUT`` diagnoses W_GAIN_CASES, six fresh records of a gain on ``w_mm`` (seeds whose drawn
+channel is w_mm) and six of trapped_air, a pair whose ties the engine always names trapped_air in. In the samples'
+23 significant ties of the two the planted one led on the held-out beats in 19, where the engine's rule is right in
+18; in the 8 ties of these 12 it leads in 5 and the rule is right in 6. So no rule is built on the held-out order
+(``data/benchmarks/chamber_tie_w_gain.jsonl``, docs/synth.md).
 """
 
 from __future__ import annotations
@@ -29,6 +35,10 @@ COMMITTED = ROOT / "data" / "benchmarks" / "chamber.jsonl"
 TIE_FAMILIES = ("sensor_lag", "channel_skew", "sensor_gain_offset", "trapped_air", "fluid_inertance",
                 "membrane_viscoelasticity", "supply_droop")
 FRESH_SEED0 = 20000
+# session 25's fresh gain-on-w and trapped_air records (``--w-gain``): the gain's seeds are the first from 140000
+# whose drawn channel is w_mm
+W_GAIN_CASES = (tuple(("sensor_gain_offset", s) for s in (140002, 140005, 140006, 140007, 140009, 140015))
+                + tuple(("trapped_air", s) for s in range(140500, 140506)))
 
 
 def fresh_rows(out: str, n_per_family: int = 2, duration_s: float = 60.0, workers: int = 2) -> list[dict]:
@@ -87,9 +97,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rule", default="lowest_bic", choices=("engine", "lowest_bic"))
     ap.add_argument("--fresh", metavar="OUT", help="diagnose new cases of the tying families into OUT, then "
                                                     "re-score those instead of ROWS")
+    ap.add_argument("--w-gain", metavar="OUT", help="diagnose W_GAIN_CASES (a gain on w_mm, trapped_air) into OUT, "
+                                                     "then re-score those instead of ROWS")
     a = ap.parse_args(argv)
     try:
-        rows = fresh_rows(a.fresh) if a.fresh else read_log(a.rows)
+        if a.fresh:
+            rows = fresh_rows(a.fresh)
+        elif a.w_gain:
+            from verify.benchmarks.diagnose_chamber import run_logged
+
+            rows = run_logged(list(W_GAIN_CASES), 60.0, a.w_gain, 2)[0]
+        else:
+            rows = read_log(a.rows)
     except (KitError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
