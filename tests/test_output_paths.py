@@ -285,3 +285,26 @@ def test_short_value_keeps_a_message_readable():
     assert short_value("x" * 50) == "x" * 20 + "..."
     assert short_value({"a": 10**400}) == "{'a': 10000000000000..."
     assert short_value({"a": 10**5000}) == "<dict too large to show>"
+
+
+def test_the_benchmark_clis_refuse_a_case_log_they_cannot_write_before_the_first_case(tmp_path, monkeypatch, capsys):
+    """A case log under a file (or /proc) was found only when the first case, minutes in, tried to append to it:
+    the replicate, tie-rule and pair CLIs now stop at once, exit 2, naming the log."""
+    import verify.diagnose.bench_cases as bench_cases
+    from verify.benchmarks import chamber_pairs, chamber_replicate, chamber_tie_rules
+
+    def must_not_run(*a, **k):
+        raise AssertionError("diagnosed a case before checking the log")
+
+    monkeypatch.setattr(bench_cases, "run_cases", must_not_run)
+    monkeypatch.setattr(chamber_pairs, "diagnose_pair", must_not_run)
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    bad = str(blocker / "log.jsonl")
+    for run in (lambda: chamber_replicate.main([bad, "--seed0", str(chamber_replicate.NINTH_SEED0)]),
+                lambda: chamber_tie_rules.main(["--w-gain", bad]),
+                lambda: chamber_pairs.main([bad, "--n", "1"])):
+        assert run() == 2
+        err = capsys.readouterr().err
+        assert str(blocker) in err and "case log" in err, err
+    assert blocker.read_text() == "x"

@@ -268,8 +268,11 @@ def run_logged(cases: Sequence[tuple[str, int]], duration_s: float, log: str | N
     import os
     import sys
 
+    from ref.atomic import check_out_file
     from verify.diagnose.bench_cases import run_cases
 
+    if log:  # before the first case: a log that cannot be written would be found only after minutes of work
+        check_out_file(log, field="case log")
     logged = {(r["effect"], r["seed"]): r for r in (read_log(log) if log and os.path.exists(log) else [])
               if r.get("duration_s") == duration_s}
     rows = [logged[c] for c in cases if c in logged]
