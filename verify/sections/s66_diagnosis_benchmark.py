@@ -229,11 +229,8 @@ def _family_table(bench_table: list[dict], samples: list[tuple[str, dict, list[d
 
 
 def _cell(k: int, n: int) -> str:
-    """``k/n (lo-hi)``, the 95 % Wilson interval, for a table cell."""
-    from verify.benchmarks.diagnose_chamber import wilson_ci95
-
-    ci = wilson_ci95(k, n)
-    return f"{k}/{n}" + ("" if ci is None else f" ({ci[0]:.2f}-{ci[1]:.2f})")
+    """``k/n (lo-hi)``, the 95 % Wilson interval, for a table cell (``_k_of_n`` without its words)."""
+    return _k_of_n(k, n, "")
 
 
 def _committed_logs() -> Callable[[str], list[dict]]:
@@ -376,16 +373,15 @@ def _limits(logs: Callable[[str], list[dict]]) -> str:
 
 def _frac(rs: list[dict], none: bool) -> str:
     """Right / cases of the effect (``none`` False) or no-effect cases of ``rs``, with its interval."""
-    sel = [r for r in rs if (r["effect"] == "none") == none]
-    return _k_of_n(sum(bool(r["correct"]) for r in sel), len(sel))
+    return _k_of_n(*_right(rs, none))
 
 
-def _k_of_n(k: int, n: int) -> str:
-    """``k/n`` with its 95 % Wilson interval (none for n = 0)."""
+def _k_of_n(k: int, n: int, words: str = "95 % interval ") -> str:
+    """``k/n`` with its 95 % Wilson interval (none for n = 0), after ``words``."""
     from verify.benchmarks.diagnose_chamber import wilson_ci95
 
     ci = wilson_ci95(k, n)
-    return f"{k}/{n}" + ("" if ci is None else f" (95 % interval {ci[0]:.2f}-{ci[1]:.2f})")
+    return f"{k}/{n}" + ("" if ci is None else f" ({words}{ci[0]:.2f}-{ci[1]:.2f})")
 
 
 def _pump_experiment(logs: Callable[[str], list[dict]]) -> str:
