@@ -121,7 +121,7 @@ def build(ctx) -> str:
     # CHOICE (session 25): the figures first, the run history folded away. A bench engineer reads what the
     # diagnosis gets right and where it misses; how each sample was run and what earlier engines did is
     # provenance, kept whole but behind a summary line.
-    return (_lead(samples) + table_html(_goals(samples)) + table_html(_sample_table(samples))
+    return (_lead(samples) + table_html(_goals(s, samples)) + table_html(_sample_table(samples))
             + "<p>Per family, on the committed benchmark (the misses with their visible footprint, below) and "
               "over every committed sample:</p>" + table_html(_family_table(table, samples)) + visible + nones
             + fig + _later_steps(logs) + _limits(logs)
@@ -154,10 +154,8 @@ def _pooled(samples: list[tuple[str, dict, list[dict]]]) -> list[dict]:
 def _lead(samples: list[tuple[str, dict, list[dict]]]) -> str:
     """The section in two sentences: the family figure on the benchmark and pooled, against the goal, and what
     the pooled misses were answered (``none``, another family, ``unexplained``)."""
-    from verify.benchmarks.diagnose_chamber import score
-
     bench, every = samples[0][2], _pooled(samples)
-    fam = score(every)["chamber_family_accuracy"]
+    k, n = _right(every)
     goal = GOALS["chamber_family_accuracy"]
     misses = [r for r in every if r["effect"] != "none" and not r["correct"]]
     absorbed = [r for r in misses if r["named"] == "none"]
@@ -168,8 +166,8 @@ def _lead(samples: list[tuple[str, dict, list[dict]]]) -> str:
         by_family[r["effect"]] = by_family.get(r["effect"], 0) + 1
     worst = ", ".join(f"{k} {v}" for k, v in sorted(by_family.items(), key=lambda kv: (-kv[1], kv[0])))
     pooled = ("" if len(samples) == 1 else
-              f" and {_k_of_n(*_right(every))} over all {len(samples)} committed samples pooled")
-    met = "met" if fam is not None and fam >= goal else "not met"
+              f" and {_k_of_n(k, n)} over all {len(samples)} committed samples pooled")
+    met = "met" if n and k / n >= goal else "not met"
     return (f"<p><strong>In short.</strong> The right family is named first in {_k_of_n(*_right(bench))} of the "
             f"benchmark's effect recordings{pooled}: the goal of {goal:.2f} is {met}. Of the {len(misses)} "
             f"misses{' pooled' if len(samples) > 1 else ''}, {len(absorbed)} were answered <code>none</code>"
@@ -182,11 +180,12 @@ def _right(rows: list[dict], none: bool = False) -> tuple[int, int]:
     return sum(bool(r["correct"]) for r in sel), len(sel)
 
 
-def _goals(samples: list[tuple[str, dict, list[dict]]]) -> list[dict]:
-    """Each goal of the issue on the benchmark, and (with more than one sample) on all samples pooled."""
+def _goals(bench_score: dict, samples: list[tuple[str, dict, list[dict]]]) -> list[dict]:
+    """Each goal of the issue on the benchmark (``bench_score``, its rows' ``score``), and (with more than one
+    sample) on all samples pooled."""
     from verify.benchmarks.diagnose_chamber import score
 
-    scored = {"benchmark": score(samples[0][2])}
+    scored = {"benchmark": bench_score}
     if len(samples) > 1:
         scored["pooled"] = score(_pooled(samples))
     out = []
