@@ -110,7 +110,7 @@ def test_fresh_cases_are_new_seeds_of_the_tying_families_and_a_run_resumes_its_l
     monkeypatch.setattr(bench_cases, "run_cases", answering_none(ran))
     out = tmp_path / "fresh.jsonl"
     out.write_text(json.dumps(bench_row("sensor_lag", tr.FRESH_SEED0, duration_s=60.0)) + "\n")
-    rows = tr.fresh_rows(str(out), n_per_family=1)
+    rows = tr.fresh_rows(str(out), tr.fresh_cases(n_per_family=1))
     assert ran == [(f, tr.FRESH_SEED0 + 100 * i) for i, f in enumerate(tr.TIE_FAMILIES)][1:]
     assert sorted((r["effect"], r["seed"]) for r in rows) == sorted(
         (f, tr.FRESH_SEED0 + 100 * i) for i, f in enumerate(tr.TIE_FAMILIES))

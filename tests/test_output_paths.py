@@ -3,6 +3,7 @@ existing result is the old set or the new one (ref.atomic; docs/bad_input.md, "O
 
 from __future__ import annotations
 
+import json
 import hashlib
 import os
 from pathlib import Path
@@ -308,3 +309,35 @@ def test_the_benchmark_clis_refuse_a_case_log_they_cannot_write_before_the_first
         err = capsys.readouterr().err
         assert str(blocker) in err and "case log" in err, err
     assert blocker.read_text() == "x"
+
+
+def test_map_committed_refuses_a_case_log_it_cannot_write_before_the_first_case(tmp_path):
+    """The synth experiments (chamber_synth_experiment, chamber_limits, chamber_pump_input, chamber_visible) run
+    their cases through ``map_committed``: a log it cannot write stops it before any case, naming the log."""
+    from ref.errors import KitError
+    from verify.benchmarks.chamber_synth_experiment import map_committed
+
+    ran = []
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")
+    with pytest.raises(KitError) as exc:
+        map_committed(lambda r: ran.append(r) or r, [{"effect": "none", "seed": 1}], log=blocker / "log.jsonl",
+                      workers=1)
+    assert "case log" in str(exc.value) and str(blocker) in str(exc.value)
+    assert ran == [] and blocker.read_text() == "x"
+
+
+def test_a_case_log_resumes_whole_rows_and_appends_new_ones(tmp_path):
+    """``map_committed`` takes the rows a log holds and runs only the others, appending each as one line."""
+    from verify.benchmarks.chamber_synth_experiment import map_committed
+    from verify.benchmarks.diagnose_chamber import read_log
+
+    log = tmp_path / "log.jsonl"
+    row = {"effect": "none", "seed": 1, "named": "none", "correct": True, "size_rel_noise": 0.0, "param_ok": None}
+    log.write_text(json.dumps(dict(row, named="kept")) + "\n")
+    ran = []
+    got = map_committed(lambda r: ran.append(r["seed"]) or dict(r, named="ran"),
+                        [row, dict(row, seed=2)], log=log, workers=1)
+    assert ran == [2]
+    assert [r["named"] for r in got] == ["kept", "ran"]
+    assert [r["seed"] for r in read_log(log)] == [1, 2]

@@ -111,11 +111,10 @@ def read_log(path: str | os.PathLike) -> list[dict]:
 def run_logged(cases: Sequence[tuple[str, str, int]], duration_s: float, log: str, workers: int) -> list[dict]:
     """The rows of ``cases``: those ``log`` holds at the same duration are taken from it, the others diagnosed on
     ``workers`` processes and appended to it whole as each finishes."""
-    from ref.atomic import check_out_file
+    from verify.benchmarks.case_log import append, open_log
     from verify.diagnose.bench_cases import worker_init
 
-    check_out_file(log, field="case log")  # before the first case, not after its minutes of work
-    done = {r["seed"]: r for r in (read_log(log) if os.path.exists(log) else []) if r["duration_s"] == duration_s}
+    done = open_log(log, lambda r: r["seed"], PAIR_KEYS, accept=lambda r: r["duration_s"] == duration_s)
     todo = [c for c in cases if c[2] not in done]
     rows = [done[c[2]] for c in cases if c[2] in done]
     with ProcessPoolExecutor(max_workers=max(1, min(workers, len(todo) or 1)), initializer=worker_init) as pool:
@@ -125,8 +124,7 @@ def run_logged(cases: Sequence[tuple[str, str, int]], duration_s: float, log: st
             r = rows[-1]
             print(f"  pair {'+'.join(r['planted'])} seed {r['seed']}: named {r['effects']} ({r['timing_s']:.0f} s)",
                   file=sys.stderr, flush=True)
-            with open(log, "a") as fh:  # appended whole lines: a stopped run leaves whole cases
-                fh.write(json.dumps(r) + "\n")
+            append(log, r)
     return rows
 
 

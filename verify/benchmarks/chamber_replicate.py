@@ -75,15 +75,14 @@ def seeds_in_use(seed0: int) -> set[int]:
     """The seeds of every other run (the benchmark, the chamber thresholds' calibrations, chamber_tie_rules'
     fresh and gain-on-w cases, and the replicates of the other origins at their largest committed design): a replicate from
     ``seed0`` must use none of them. (chamber_pairs' seeds are kept apart from these by its own test.)"""
-    from verify.benchmarks.chamber_tie_rules import FRESH_SEED0, TIE_FAMILIES, W_GAIN_CASES
+    from verify.benchmarks.chamber_tie_rules import W_GAIN_CASES, fresh_cases
     from verify.benchmarks.diagnose_chamber import benchmark_cases
     from verify.diagnose.calibrate_chamber import LATER_SEED0
     from verify.diagnose.calibrate_chamber import SEED0 as CAL_SEED0
 
     used = ({s for _, s in benchmark_cases(5, 10)} | set(range(CAL_SEED0, CAL_SEED0 + 100))
             | set(range(LATER_SEED0, LATER_SEED0 + 100))
-            | {FRESH_SEED0 + 100 * i + k for i in range(len(TIE_FAMILIES)) for k in range(10)}
-            | {s for _, s in W_GAIN_CASES})
+            | {s for _, s in fresh_cases(10)} | {s for _, s in W_GAIN_CASES})
     for other in ORIGINS:
         if other != seed0:
             used |= {s for _, s in replicate_cases(2, 5, other)}

@@ -19,7 +19,6 @@ check that, so the committed log's commit is named in the output's metadata.
 from __future__ import annotations
 
 import json
-import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -66,19 +65,15 @@ def map_committed(case_fn: Callable[..., dict], committed: list[dict], args: tup
     """``case_fn(row, *args)`` for every committed row, on ``workers`` processes, in the committed order.
     ``log`` gets each new row as it is done (whole lines), and a run given an existing log resumes it
     (a bad line is an error naming the file and line: ``read_log``)."""
-    from verify.benchmarks.diagnose_chamber import read_log
+    from verify.benchmarks.case_log import append, open_log
 
-    done = {}
-    if log and os.path.exists(log):
-        done = {(r["effect"], r["seed"]): r for r in read_log(log)}
+    done = open_log(log, lambda r: (r["effect"], r["seed"]))
     todo = [r for r in committed if (r["effect"], r["seed"]) not in done]
 
     def keep(r: dict) -> None:
         done[(r["effect"], r["seed"])] = r
         print(f"  {r['effect']} {r['seed']}: {describe(r)}", file=sys.stderr, flush=True)
-        if log:
-            with open(log, "a") as fh:
-                fh.write(json.dumps(r) + "\n")
+        append(log, r)
 
     if workers <= 1:
         for r in todo:

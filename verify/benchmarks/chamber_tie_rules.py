@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Sequence
 
 ROOT = Path(__file__).resolve().parents[2]
 COMMITTED = ROOT / "data" / "benchmarks" / "chamber.jsonl"
@@ -41,13 +42,18 @@ W_GAIN_CASES = (tuple(("sensor_gain_offset", s) for s in (140002, 140005, 140006
                 + tuple(("trapped_air", s) for s in range(140500, 140506)))
 
 
-def fresh_rows(out: str, n_per_family: int = 2, duration_s: float = 60.0, workers: int = 2) -> list[dict]:
-    """New benchmark-style rows of TIE_FAMILIES (seeds FRESH_SEED0 + 100 i + k), each appended to ``out`` as it
-    is done; a run given an existing ``out`` resumes it (``diagnose_chamber.run_logged``)."""
+def fresh_cases(n_per_family: int = 2) -> list[tuple[str, int]]:
+    """New benchmark-style cases of TIE_FAMILIES: seeds FRESH_SEED0 + 100 i + k (``--fresh``)."""
+    return [(f, FRESH_SEED0 + 100 * i + k) for i, f in enumerate(TIE_FAMILIES) for k in range(n_per_family)]
+
+
+def fresh_rows(out: str, cases: Sequence[tuple[str, int]], duration_s: float = 60.0,
+               workers: int = 2) -> list[dict]:
+    """The rows of ``cases``, each appended to ``out`` as it is done; a run given an existing ``out`` resumes it
+    (``diagnose_chamber.run_logged``)."""
     from verify.benchmarks.diagnose_chamber import run_logged
 
-    cases = [(f, FRESH_SEED0 + 100 * i + k) for i, f in enumerate(TIE_FAMILIES) for k in range(n_per_family)]
-    return run_logged(cases, duration_s, out, workers)[0]
+    return run_logged(list(cases), duration_s, out, workers)[0]
 
 
 def first_key(row: dict, rule: str) -> str | None:
@@ -102,11 +108,9 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         if a.fresh:
-            rows = fresh_rows(a.fresh)
+            rows = fresh_rows(a.fresh, fresh_cases())
         elif a.w_gain:
-            from verify.benchmarks.diagnose_chamber import run_logged
-
-            rows = run_logged(list(W_GAIN_CASES), 60.0, a.w_gain, 2)[0]
+            rows = fresh_rows(a.w_gain, W_GAIN_CASES)
         else:
             rows = read_log(a.rows)
     except (KitError, OSError) as exc:

@@ -264,17 +264,12 @@ def run_logged(cases: Sequence[tuple[str, int]], duration_s: float, log: str | N
     """The scored rows (``case_row``) of ``cases``, and how many came from ``log``: a case ``log`` already holds at
     the same duration is taken from it, the others are diagnosed (``bench_cases.run_cases``) and appended to it
     as each finishes. The logged rows come first."""
-    import json
-    import os
     import sys
 
-    from ref.atomic import check_out_file
+    from verify.benchmarks.case_log import append, open_log
     from verify.diagnose.bench_cases import run_cases
 
-    if log:  # before the first case: a log that cannot be written would be found only after minutes of work
-        check_out_file(log, field="case log")
-    logged = {(r["effect"], r["seed"]): r for r in (read_log(log) if log and os.path.exists(log) else [])
-              if r.get("duration_s") == duration_s}
+    logged = open_log(log, lambda r: (r["effect"], r["seed"]), accept=lambda r: r.get("duration_s") == duration_s)
     rows = [logged[c] for c in cases if c in logged]
     resumed = len(rows)
 
@@ -282,9 +277,7 @@ def run_logged(cases: Sequence[tuple[str, int]], duration_s: float, log: str | N
         rows.append(case_row(r))
         print(f"  chamber case {r['effect']} seed {r['seed']}: named {r['named']} ({r['timing_s']:.0f} s)",
               file=sys.stderr, flush=True)
-        if log:
-            with open(log, "a") as fh:  # appended whole lines: a stopped run leaves whole cases
-                fh.write(json.dumps(rows[-1]) + "\n")
+        append(log, rows[-1])
 
     run_cases([c for c in cases if c not in logged], duration_s, workers=workers, progress=progress)
     return rows, resumed
