@@ -436,3 +436,22 @@ def test_benchmark_rows_keep_a_compact_first_step_ranking():
     row = case_row(res)
     assert row["ranking"] == c and row["truth_parameters"] == {"leak_C": 5e-10}
     assert case_row(dict(res, ranking=None))["ranking"] is None
+
+
+def test_a_planted_family_is_in_the_named_tie_only_when_the_named_hypothesis_reports_it_as_an_alias():
+    from tests.bench_rows import bench_row
+    from verify.benchmarks.diagnose_chamber import in_named_tie, score
+
+    def ranked(named_sig: bool, aliases: list[str]) -> list[dict]:
+        return [{"key": "trapped_air", "significant": named_sig, "aliases": aliases},
+                {"key": "sensor_gain_offset[w_mm]", "significant": True, "aliases": ["trapped_air"]}]
+
+    right = bench_row("trapped_air", 1)
+    tied = bench_row("sensor_gain_offset", 2, "trapped_air", ranking=ranked(True, ["sensor_gain_offset[w_mm]"]))
+    apart = bench_row("sensor_gain_offset", 3, "trapped_air", ranking=ranked(True, ["orifice_law"]))
+    unnamed = bench_row("sensor_gain_offset", 4, "trapped_air", ranking=ranked(False, ["sensor_gain_offset[w_mm]"]))
+    absorbed = bench_row("sensor_gain_offset", 5, "none", ranking=ranked(False, ["sensor_gain_offset[w_mm]"]))
+    assert [in_named_tie(r) for r in (right, tied, apart, unnamed, absorbed)] == [True, True, False, False, False]
+    s = score([right, tied, apart, unnamed, absorbed, bench_row("none", 6)])
+    assert s["chamber_family_in_tie_accuracy"] == 2 / 5 and s["chamber_family_accuracy"] == 1 / 5
+    assert s["chamber_family_in_tie_accuracy_ci95"][0] < 0.4 < s["chamber_family_in_tie_accuracy_ci95"][1]

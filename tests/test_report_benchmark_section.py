@@ -248,7 +248,10 @@ def test_section_leads_with_the_pooled_figures_and_folds_the_run_history(tmp_pat
     misses were answered, and one table row per sample; how each sample was run sits behind a <details>."""
     bench = [bench_row("air_leak", 1), bench_row("orifice_law", 2, "none"), bench_row("none", 3)]
     rep = [bench_row("air_leak", 30000), bench_row("orifice_law", 30100, "none"),
-           bench_row("sensor_lag", 30200, "channel_skew"), bench_row("none", 31500, "orifice_law")]
+           bench_row("sensor_lag", 30200, "channel_skew", ranking=[
+               {"key": "channel_skew[p_air_mmHg]", "significant": True, "aliases": ["sensor_lag[p_air_mmHg]"]},
+               {"key": "sensor_lag[p_air_mmHg]", "significant": True, "aliases": ["channel_skew[p_air_mmHg]"]}]),
+           bench_row("none", 31500, "orifice_law")]
     _write(tmp_path / "chamber.jsonl", bench)
     _write(tmp_path / "chamber_replicate.jsonl", rep)
     for name in ("chamber", "chamber_replicate"):
@@ -261,6 +264,9 @@ def test_section_leads_with_the_pooled_figures_and_folds_the_run_history(tmp_pat
     assert "named first in 1/2 (95 % interval 0.09-0.91) of the benchmark's effect recordings" in lead
     assert "2/5 (95 % interval 0.12-0.77) over all 2 committed samples pooled: the goal of 0.90 is not met" in lead
     assert "Of the 3 misses pooled, 2 were answered <code>none</code> (orifice_law 2), 1 another family and 0" in lead
+    # the one named another family is reported tied with the planted one: 3 of 5 with the ties counted
+    assert "In 1 of the 1, the planted family is reported tied with the one named" in lead
+    assert "in the answer in 3/5 (95 % interval 0.23-0.88). The goal counts the first name only." in lead
     # the goals on the benchmark and pooled: none-accuracy 1/1 there, 1/2 pooled
     assert "<td>chamber_none_accuracy</td><td>&gt;= 0.90</td><td>1.000</td>" in html
     assert "<td>0.500</td><td>0.095-0.905</td><td>no</td>" in html

@@ -6,7 +6,8 @@ family benchmark over recordings from ``verify.synth`` with one concealed
 effect each (seeds below 5000; the threshold was calibrated on seeds 5000+):
 ``chamber_family_accuracy`` (right family named first), ``chamber_none_accuracy``
 (no-effect recordings answered ``none``), ``chamber_param_within_20pct`` (of the
-correctly named, the planted parameter fitted within 20 %), plus
+correctly named, the planted parameter fitted within 20 %), ``chamber_family_in_tie_accuracy`` (the planted
+family named first or reported tied with the one named: not a goal), plus
 ``chamber_detection_curve`` (accuracy per effect-size bin relative to noise) and, where every effect row
 has the figure, curves against what a recalibration leaves of the effect: the synth's refit
 (``..._footprint_refit``, per beat ``..._footprint_beat``) and the diagnosis's own calibration without
@@ -188,14 +189,27 @@ def wilson_ci95(k: int, n: int) -> list[float] | None:
     return [max(0.0, centre - half), min(1.0, centre + half)]
 
 
+def in_named_tie(row: dict) -> bool:
+    """Whether an effect row's planted family is named first, or is one of the aliases the named hypothesis is
+    reported tied with (``aliases``: held-out errors the recording cannot tell apart, each with a bench check).
+    Not the issue's goal, which counts the first name only."""
+    if row["correct"]:
+        return True
+    sig = [x for x in row.get("ranking") or [] if x.get("significant")]
+    named = next((x for x in sig if x["key"].split("[")[0] == row["named"]), None)
+    return any(a.split("[")[0] == row["effect"] for a in (named or {}).get("aliases") or [])
+
+
 def score(rows: list[dict]) -> dict:
     """The benchmark's keys from scored rows (all of a run, or the rows a stopped run logged). Each accuracy
-    has its 95 % interval beside it (``..._ci95``, ``wilson_ci95``): what the number of cases allows."""
+    has its 95 % interval beside it (``..._ci95``, ``wilson_ci95``): what the number of cases allows.
+    ``chamber_family_in_tie_accuracy``: the planted family named first or reported tied with it (``in_named_tie``)."""
     eff_rows = [r for r in rows if r["effect"] != "none"]
     none_rows = [r for r in rows if r["effect"] == "none"]
     named_ok = [r for r in eff_rows if r["correct"]]
     out = {}
     for key, hits in (("chamber_family_accuracy", [bool(r["correct"]) for r in eff_rows]),
+                      ("chamber_family_in_tie_accuracy", [in_named_tie(r) for r in eff_rows]),
                       ("chamber_none_accuracy", [bool(r["correct"]) for r in none_rows]),
                       ("chamber_param_within_20pct", [bool(r["param_ok"]) for r in named_ok])):
         out[key] = float(np.mean(hits)) if hits else None

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 from verify.benchmarks.chamber_replicate import SAMPLE_LOGS
+from verify.benchmarks.diagnose_chamber import in_named_tie
 
 ORDER = 66
 TITLE = "Diagnosis: the chamber benchmark (committed run)"
@@ -168,11 +169,16 @@ def _lead(samples: list[tuple[str, dict, list[dict]]]) -> str:
     pooled = ("" if len(samples) == 1 else
               f" and {_k_of_n(k, n)} over all {len(samples)} committed samples pooled")
     met = "met" if n and k / n >= goal else "not met"
+    effect_rows = [r for r in every if r["effect"] != "none"]
+    tied = sum(in_named_tie(r) for r in misses)
     return (f"<p><strong>In short.</strong> The right family is named first in {_k_of_n(*_right(bench))} of the "
             f"benchmark's effect recordings{pooled}: the goal of {goal:.2f} is {met}. Of the {len(misses)} "
             f"misses{' pooled' if len(samples) > 1 else ''}, {len(absorbed)} were answered <code>none</code>"
             + (f" ({html.escape(worst)})" if worst else "")
-            + f", {other} another family and {len(lost)} <code>unexplained</code>.</p>")
+            + f", {other} another family and {len(lost)} <code>unexplained</code>. "
+            f"In {tied} of the {other}, the planted family is reported tied with the one named (an alias the "
+            f"recording cannot tell apart, with a bench check for each): counted so, the planted family is in "
+            f"the answer in {_k_of_n(k + tied, len(effect_rows))}. The goal counts the first name only.</p>")
 
 
 def _right(rows: list[dict], none: bool = False) -> tuple[int, int]:
@@ -261,7 +267,9 @@ _HEADINGS = {"chamber_replicate": "Replicate on fresh seeds",
              "chamber_replicate8": "Eighth replicate on fresh seeds (seeds 120000+, drawn in session 24, the first "
                                    "whose rows log vetoed_by_raw_test and nominal_shift)",
              "chamber_replicate9": "Ninth replicate on fresh seeds (seeds 130000+, drawn in session 25 with nothing "
-                                   "changed in what the engine names)"}
+                                   "changed in what the engine names)",
+             "chamber_replicate10": "Tenth replicate on fresh seeds (seeds 150000+, drawn in session 26 on the same "
+                                    "engine)"}
 REPLICATES = tuple((stem, _HEADINGS[stem]) for stem in SAMPLE_LOGS if stem != "chamber")
 
 
