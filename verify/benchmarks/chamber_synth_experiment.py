@@ -64,7 +64,7 @@ def map_committed(case_fn: Callable[..., dict], committed: list[dict], args: tup
                   describe: Callable[[dict], str] = lambda r: "done") -> list[dict]:
     """``case_fn(row, *args)`` for every committed row, on ``workers`` processes, in the committed order.
     ``log`` gets each new row as it is done (whole lines), and a run given an existing log resumes it
-    (a bad line is an error naming the file and line: ``read_log``)."""
+    (a bad line is an error naming the file and line: ``read_log``; a log it cannot write, before any case)."""
     from verify.benchmarks.case_log import append, open_log
 
     done = open_log(log, lambda r: (r["effect"], r["seed"]))
