@@ -36,9 +36,9 @@ def test_the_replicate_covers_every_family_on_seeds_no_other_run_uses():
     assert len(third) == 35 and not third & rep.seeds_in_use(rep.THIRD_SEED0)
     assert not third & (second | set(range(PAIR_SEED0, PAIR_SEED0 + 100)))
     assert third <= rep.seeds_in_use(rep.SECOND_SEED0) and third <= rep.seeds_in_use(rep.REPLICATE_SEED0)
-    # the fourth to ninth: apart from every other run, and kept apart from by the others
+    # the fourth to tenth: apart from every other run, and kept apart from by the others
     for origin in (rep.FOURTH_SEED0, rep.FIFTH_SEED0, rep.SIXTH_SEED0, rep.SEVENTH_SEED0, rep.EIGHTH_SEED0,
-                   rep.NINTH_SEED0):
+                   rep.NINTH_SEED0, rep.TENTH_SEED0):
         mine = {s for _, s in rep.replicate_cases(2, 5, origin)}
         assert len(mine) == 35 and not mine & rep.seeds_in_use(origin)
         assert not mine & set(range(PAIR_SEED0, PAIR_SEED0 + 100))

@@ -51,7 +51,7 @@ def test_every_committed_first_step_ranking_is_judged_on_the_committed_threshold
     assert thr["calibrated"] and gated > 5.0  # session 20's 46-record calibration, above the 5 % floor
     assert SAMPLE_LOGS["chamber"] == tr.COMMITTED
     rows = [r for p in SAMPLE_LOGS.values() for r in read_log(p)]
-    assert len(rows) == 85 + 35 + 20 + 35 * 7  # the benchmark and nine replicates, no-effect cases included
+    assert len(rows) == 85 + 35 + 20 + 35 * 8  # the benchmark and ten replicates, no-effect cases included
     near = raw_named = raw_named_without_bic = 0
     for r in rows:
         for x in r["ranking"]:

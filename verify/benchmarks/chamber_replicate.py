@@ -15,7 +15,8 @@ it) and prints ``diagnose_chamber.score`` with its 95 % intervals.
 ``--seed0 90000`` (FIFTH_SEED0) the fifth (``chamber_replicate5.jsonl``), ``--seed0 100000`` (SIXTH_SEED0) the
 sixth (``chamber_replicate6.jsonl``), ``--seed0 110000`` (SEVENTH_SEED0) the seventh (``chamber_replicate7.jsonl``),
 ``--seed0 120000`` (EIGHTH_SEED0) the eighth (``chamber_replicate8.jsonl``), ``--seed0 130000`` (NINTH_SEED0) the
-ninth (``chamber_replicate9.jsonl``).
+ninth (``chamber_replicate9.jsonl``), ``--seed0 150000`` (TENTH_SEED0) the tenth (``chamber_replicate10.jsonl``;
+140000+ holds chamber_tie_rules' gain-on-w cases).
 
 Never: tune on it. Once committed (``data/benchmarks/chamber_replicate.jsonl``) it is a second benchmark of
 the engine it was run on, scored beside the first in the report, not a training set.
@@ -54,14 +55,17 @@ EIGHTH_SEED0 = 120000
 # a ninth, drawn in session 25 with nothing changed in what the engine names since the sixth (the session added
 # bench checks to a tie's report only)
 NINTH_SEED0 = 130000
+# a tenth, drawn in session 26 on the same engine (140000+ holds chamber_tie_rules' gain-on-w cases)
+TENTH_SEED0 = 150000
 # every replicate's origin, in the order drawn
 ORIGINS = (REPLICATE_SEED0, SECOND_SEED0, THIRD_SEED0, FOURTH_SEED0, FIFTH_SEED0, SIXTH_SEED0, SEVENTH_SEED0,
-           EIGHTH_SEED0, NINTH_SEED0)
+           EIGHTH_SEED0, NINTH_SEED0, TENTH_SEED0)
 # every committed one-effect sample, by its log's stem: the benchmark and the replicates in the order they were drawn
 SAMPLE_LOGS = {stem: ROOT / "data" / "benchmarks" / f"{stem}.jsonl"
                for stem in ("chamber", "chamber_replicate", "chamber_replicate2", "chamber_replicate3",
                             "chamber_replicate4", "chamber_replicate5", "chamber_replicate6",
-                            "chamber_replicate7", "chamber_replicate8", "chamber_replicate9")}
+                            "chamber_replicate7", "chamber_replicate8", "chamber_replicate9",
+                            "chamber_replicate10")}
 
 
 def replicate_cases(per_family: int = 1, n_none: int = 5, seed0: int = REPLICATE_SEED0) -> list[tuple[str, int]]:
