@@ -267,6 +267,11 @@ def test_section_leads_with_the_pooled_figures_and_folds_the_run_history(tmp_pat
     # the one named another family is reported tied with the planted one: 3 of 5 with the ties counted
     assert "In 1 of the 1, the planted family is reported tied with the one named" in lead
     assert "in the answer in 3/5 (95 % interval 0.23-0.88). The goal counts the first name only." in lead
+    # with no tie among the misses the sentence is left out
+    rep[2]["ranking"] = None
+    _write(tmp_path / "chamber_replicate.jsonl", rep)
+    untied = section.build(ReportContext(out_dir=tmp_path))
+    assert "1 another family and 0 <code>unexplained</code>.</p>" in untied and "reported tied" not in untied
     # the goals on the benchmark and pooled: none-accuracy 1/1 there, 1/2 pooled
     assert "<td>chamber_none_accuracy</td><td>&gt;= 0.90</td><td>1.000</td>" in html
     assert "<td>0.500</td><td>0.095-0.905</td><td>no</td>" in html

@@ -175,10 +175,11 @@ def _lead(samples: list[tuple[str, dict, list[dict]]]) -> str:
             f"benchmark's effect recordings{pooled}: the goal of {goal:.2f} is {met}. Of the {len(misses)} "
             f"misses{' pooled' if len(samples) > 1 else ''}, {len(absorbed)} were answered <code>none</code>"
             + (f" ({html.escape(worst)})" if worst else "")
-            + f", {other} another family and {len(lost)} <code>unexplained</code>. "
-            f"In {tied} of the {other}, the planted family is reported tied with the one named (an alias the "
-            f"recording cannot tell apart, with a bench check for each): counted so, the planted family is in "
-            f"the answer in {_k_of_n(k + tied, len(effect_rows))}. The goal counts the first name only.</p>")
+            + f", {other} another family and {len(lost)} <code>unexplained</code>."
+            + (f" In {tied} of the {other}, the planted family is reported tied with the one named (an alias the "
+               f"recording cannot tell apart, with a bench check for each): counted so, the planted family is in "
+               f"the answer in {_k_of_n(k + tied, len(effect_rows))}. The goal counts the first name only."
+               if tied else "") + "</p>")
 
 
 def _right(rows: list[dict], none: bool = False) -> tuple[int, int]:
