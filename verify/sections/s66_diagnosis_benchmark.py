@@ -169,7 +169,6 @@ def _lead(samples: list[tuple[str, dict, list[dict]]]) -> str:
     pooled = ("" if len(samples) == 1 else
               f" and {_k_of_n(k, n)} over all {len(samples)} committed samples pooled")
     met = "met" if n and k / n >= goal else "not met"
-    effect_rows = [r for r in every if r["effect"] != "none"]
     tied = sum(in_named_tie(r) for r in misses)
     return (f"<p><strong>In short.</strong> The right family is named first in {_k_of_n(*_right(bench))} of the "
             f"benchmark's effect recordings{pooled}: the goal of {goal:.2f} is {met}. Of the {len(misses)} "
@@ -178,7 +177,7 @@ def _lead(samples: list[tuple[str, dict, list[dict]]]) -> str:
             + f", {other} another family and {len(lost)} <code>unexplained</code>."
             + (f" In {tied} of the {other}, the planted family is reported tied with the one named (an alias the "
                f"recording cannot tell apart, with a bench check for each): counted so, the planted family is in "
-               f"the answer in {_k_of_n(k + tied, len(effect_rows))}. The goal counts the first name only."
+               f"the answer in {_k_of_n(k + tied, n)}. The goal counts the first name only."
                if tied else "") + "</p>")
 
 
