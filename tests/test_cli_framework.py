@@ -67,3 +67,20 @@ def test_atomic_output_gets_the_umask_mode_not_mkstemps_0600(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert (tmp_path / "m.json").stat().st_mode & 0o777 == 0o666 & ~umask
+
+
+def test_bench_runs_every_group_and_passes_over_the_scripts(monkeypatch):
+    """`compliance bench` without --only walks all of verify/benchmarks/, where experiment scripts
+    (no ``run``) sit beside the groups; each group's run is stubbed, so this is the walk, not the figures."""
+    from verify import bench
+    from verify.plugins import discover
+
+    mods = discover("verify.benchmarks")
+    groups = [m for m in mods if hasattr(m, "run")]
+    assert groups and len(groups) < len(mods)  # both kinds are there, or the test tests nothing
+    for m in groups:
+        key = m.__name__.rsplit(".", 1)[-1]
+        monkeypatch.setattr(m, "run", lambda quick, explicit=False, _k=key: {f"{_k}_figure": quick})
+    res = bench.run_benchmarks(quick=True)
+    assert {k for k in res if not k.startswith("_")} == {f"{m.__name__.rsplit('.', 1)[-1]}_figure" for m in groups}
+    assert set(res["_wall_s"]) == {m.__name__.rsplit(".", 1)[-1] for m in groups}

@@ -2,6 +2,8 @@
 
 A benchmark group is a module in `verify/benchmarks/` with ``ORDER`` and
 ``run(quick: bool) -> dict`` returning figures under the keys the issues name.
+A module there without ``run`` is an experiment's script (``python -m``) or its
+helper, not a group, and is passed over.
 Never: assert a goal here; the figures are reported as measured.
 """
 
@@ -17,7 +19,7 @@ def run_benchmarks(quick: bool = False, only: list[str] | None = None) -> dict:
     results: dict = {}
     for mod in discover("verify.benchmarks"):
         name = mod.__name__.rsplit(".", 1)[-1]
-        if only and name not in only:
+        if not hasattr(mod, "run") or only and name not in only:
             continue
         t0 = time.perf_counter()
         # A group whose run() takes `explicit` runs its long part only when named in --only.
