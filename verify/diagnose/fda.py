@@ -155,8 +155,6 @@ def write_fda_csv(rec: LoopRecording, path: str | Path) -> None:
         np.savetxt(tmp, arr, delimiter=",", fmt=["%.4f", "%.2f", "%.2f", "%.2f"])
 
 
-
-
 BUNDLED_FILES = ("NV_step1_COresolution.csv", "NV_step2_COresolution.csv", "HD_step1_COresolution.csv",
                  "CS_step1_COresolution.csv")
 
@@ -171,3 +169,19 @@ def bundled_fda_dir() -> Path | None:
         if c and Path(c).is_dir() and any((Path(c) / f).exists() for f in BUNDLED_FILES):
             return Path(c)
     return None
+
+
+# Files of the same database that ../shared/data/fda-mcl/ does not hold: the first EXCERPT_S seconds of
+# each, copied as stored (data/fda-mcl-excerpts/README.md), with the database path it came from. They are
+# the check that what the diagnosis finds on the four bundled files holds on others.
+EXCERPT_S = 12.5
+EXCERPT_FILES = {
+    "NV_step10_COresolution_first12.5s.csv": "COres/normovolemic/NV_step10_COresolution.csv",
+    "HD_step10_COresolution_first12.5s.csv": "COres/hyperdynamic/HD_step10_COresolution.csv",
+    "CS_step10_COresolution_first12.5s.csv": "COres/cardiogenic_shock/CS_step10_COresolution.csv",
+}
+
+
+def excerpt_fda_dir() -> Path:
+    """data/fda-mcl-excerpts/ in the repo (committed; no other place holds them)."""
+    return Path(__file__).resolve().parents[2] / "data" / "fda-mcl-excerpts"

@@ -37,3 +37,14 @@ class LoopRecording:
 
     def __len__(self) -> int:
         return int(self.t_s.size)
+
+    def head(self, duration_s: float) -> "LoopRecording":
+        """The samples in the first ``duration_s`` seconds (t - t0 < duration_s), as a new recording whose
+        `source` says it is an excerpt."""
+        # Half a step short of the end: on a float grid the sample at t0 + duration_s may land just below it.
+        n = int(np.count_nonzero(self.t_s - self.t_s[0] < duration_s - 0.5 / self.fs_hz))
+        return LoopRecording(t_s=self.t_s[:n].copy(), q_in_mLs=self.q_in_mLs[:n].copy(),
+                             p_central_mmHg=self.p_central_mmHg[:n].copy(),
+                             p_peripheral_mmHg=self.p_peripheral_mmHg[:n].copy(),
+                             source=f"{self.source} (first {duration_s:g} s)",
+                             meta=dict(self.meta, excerpt_s=duration_s))
