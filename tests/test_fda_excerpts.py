@@ -29,19 +29,25 @@ def test_excerpt_is_the_first_seconds_of_a_1khz_file(name):
     # every row is the database's: k ms, written without trailing zeros, none dropped or repeated
     t = np.array([float(ln.split(",")[0]) for ln in lines])
     np.testing.assert_array_equal(t, np.arange(t.size) / 1000.0)
-    assert all(not tok.endswith("0") or tok == "0" for tok in (ln.split(",")[0] for ln in lines) if "." in tok)
+    assert not any(tok.endswith("0") for tok in (ln.split(",")[0] for ln in lines) if "." in tok)
     assert t[-1] < EXCERPT_S and t.size == round(EXCERPT_S * 1000)
     assert rec.fs_hz == pytest.approx(1000.0)
 
 
-@pytest.mark.parametrize("name", sorted(EXCERPT_FILES))
-def test_excerpt_pressures_are_as_smooth_as_the_bundled_files(name):
-    """The database low-passes its pressures at 55 Hz and writes 0.1 mmHg: on the four bundled files no
-    second difference exceeds 0.3 mmHg. One wrong digit in a copied value makes one of at least 0.6."""
+@pytest.fixture(scope="module")
+def bundled_limit() -> float:
+    """The largest second difference of either pressure on the four bundled files."""
     bundled = fda.bundled_fda_dir()
     assert bundled is not None
-    limit = max(_second_difference_max(getattr(read_fda_csv(bundled / f), ch))
-                for f in fda.BUNDLED_FILES for ch in ("p_central_mmHg", "p_peripheral_mmHg"))
+    return max(_second_difference_max(getattr(read_fda_csv(bundled / f), ch))
+               for f in fda.BUNDLED_FILES for ch in ("p_central_mmHg", "p_peripheral_mmHg"))
+
+
+@pytest.mark.parametrize("name", sorted(EXCERPT_FILES))
+def test_excerpt_pressures_are_as_smooth_as_the_bundled_files(name, bundled_limit):
+    """The database low-passes its pressures at 55 Hz and writes 0.1 mmHg: on the four bundled files no
+    second difference exceeds 0.3 mmHg. One wrong digit in a copied value makes one of at least 0.6."""
+    limit = bundled_limit
     assert limit <= 0.31
     rec = read_fda_csv(excerpt_fda_dir() / name)
     for ch in ("p_central_mmHg", "p_peripheral_mmHg"):
