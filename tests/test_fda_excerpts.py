@@ -46,7 +46,8 @@ def bundled_limit() -> float:
 @pytest.mark.parametrize("name", sorted(EXCERPT_FILES))
 def test_excerpt_pressures_are_as_smooth_as_the_bundled_files(name, bundled_limit):
     """The database low-passes its pressures at 55 Hz and writes 0.1 mmHg: on the four bundled files no
-    second difference exceeds 0.3 mmHg. One wrong digit in a copied value makes one of at least 0.6."""
+    second difference exceeds 0.3 mmHg. A copied value off by d moves one by 2d, so any error above 0.3 mmHg
+    (a wrong units or tens digit, most wrong tenths) shows; the copy's real check is the second copy."""
     limit = bundled_limit
     assert limit <= 0.31
     rec = read_fda_csv(excerpt_fda_dir() / name)
