@@ -179,6 +179,9 @@ EXCERPT_FILES = {
     "NV_step10_COresolution_first12.5s.csv": "COres/normovolemic/NV_step10_COresolution.csv",
     "HD_step10_COresolution_first12.5s.csv": "COres/hyperdynamic/HD_step10_COresolution.csv",
     "CS_step10_COresolution_first12.5s.csv": "COres/cardiogenic_shock/CS_step10_COresolution.csv",
+    "NV_step20_COresolution_first12.5s.csv": "COres/normovolemic/NV_step20_COresolution.csv",
+    "HD_step20_COresolution_first12.5s.csv": "COres/hyperdynamic/HD_step20_COresolution.csv",
+    "CS_step20_COresolution_first12.5s.csv": "COres/cardiogenic_shock/CS_step20_COresolution.csv",
 }
 
 
